@@ -1,0 +1,139 @@
+"""`sictl`: a thin typer layer over the library (parse, call, print). Bad input exits 2."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import pandas as pd
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from sicontrol.config import InputError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Deep-RL longitudinal control at a signalised intersection.")
+scenarios_app = typer.Typer(no_args_is_help=True, help="List, show and validate scenarios.")
+app.add_typer(scenarios_app, name="scenarios")
+
+# Off a terminal rich assumes 80 columns; summaries are wider than that.
+console = Console(width=None if sys.stdout.isatty() else 160)
+err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
+
+RUNS_DIR = Path("runs")
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "-"
+    if isinstance(v, (float, np.floating)):
+        if np.isnan(v):
+            return ""
+        if np.isinf(v):
+            return "inf"
+        return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+    return str(v)
+
+
+def print_table(df: pd.DataFrame, title: str, max_rows: int = 40) -> None:
+    table = Table(title=title, header_style="bold", show_lines=False)
+    for col in df.columns:
+        table.add_column(str(col), justify="right")
+    for _, row in df.head(max_rows).iterrows():
+        table.add_row(*[_fmt(v) for v in row.to_numpy()])
+    console.print(table)
+    if len(df) > max_rows:
+        console.print(f"... {len(df) - max_rows} more rows (see the CSV)")
+
+
+def progress_bar(description: str) -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                    TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(),
+                    TimeRemainingColumn(), console=err_console, transient=True)
+
+
+# -- scenarios -------------------------------------------------------------------------------
+@scenarios_app.command("list")
+def scenarios_list() -> None:
+    """The shipped scenarios with their case counts."""
+    from sicontrol.scenario import SCENARIO_DIR, expand_cases, load_scenario
+
+    table = Table(title=f"Scenarios in {SCENARIO_DIR}")
+    for col in ("file", "name", "cases", "duration (s)", "leader", "signal"):
+        table.add_column(col)
+    for path in sorted(SCENARIO_DIR.glob("*.yaml")):
+        s = load_scenario(path)
+        table.add_row(path.name, s.name, str(len(expand_cases(s))), f"{s.duration:g}", s.leader.kind,
+                      "yes" if s.signal else "no")
+    console.print(table)
+
+
+@scenarios_app.command("show")
+def scenarios_show(file: Annotated[str, typer.Argument(help="scenario path or shipped name")]) -> None:
+    """The expanded cases of a scenario as a table."""
+    from sicontrol.scenario import expand_cases, load_scenario
+
+    s = load_scenario(file)
+    cases = expand_cases(s)
+    rows = [{"case": c.index, **c.values, "leader seed": c.seed} for c in cases]
+    print_table(pd.DataFrame(rows), f"{s.name}: {len(cases)} case(s)", max_rows=len(rows))
+
+
+@scenarios_app.command("validate")
+def scenarios_validate(files: Annotated[list[str], typer.Argument(help="scenario files")]) -> None:
+    """Validate scenario files; exits 2 at the first bad one."""
+    from sicontrol.scenario import expand_cases, load_scenario
+
+    for f in files:
+        s = load_scenario(f)
+        console.print(f"[green]ok[/green] {f}: {s.name}, {len(expand_cases(s))} case(s)")
+
+
+# -- eval ------------------------------------------------------------------------------------
+@app.command("eval")
+def eval_cmd(
+    scenario: Annotated[str, typer.Option("--scenario", "-s", help="scenario path or shipped name")],
+    controller: Annotated[str, typer.Option("--controller", "-c",
+                                            help="controller spec, e.g. idm or idm:T=1.2,s0=3")] = "idm",
+    out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
+    plot: Annotated[bool, typer.Option("--plot", help="write a figure per case (first few)")] = False,
+    plot_cases: Annotated[int, typer.Option(help="how many cases --plot draws")] = 6,
+) -> None:
+    """Run a controller on every case of a scenario; write trajectories.parquet and summary.csv."""
+    from sicontrol.controllers import make_controller
+    from sicontrol.evaluation import evaluate
+    from sicontrol.runs import new_run_dir, timestamp
+    from sicontrol.scenario import expand_cases, load_scenario
+
+    s = load_scenario(scenario)
+    ctrl = make_controller(controller)
+    n_cases = len(expand_cases(s))
+    out_dir = new_run_dir(out, RUNS_DIR, f"eval-{s.name}-{controller.split(':')[0]}-{timestamp()}")
+    with progress_bar(f"{s.name} × {n_cases} case(s)") as bar:
+        task = bar.add_task(f"{s.name} × {n_cases} case(s)", total=s.n_steps)
+        result = evaluate(s, ctrl, out_dir, plot=plot, plot_cases=plot_cases,
+                          progress=lambda k, n: bar.update(task, completed=k, total=n))
+    cols = [c for c in result.summary.columns if not c.startswith("return_")]
+    print_table(result.summary[cols], f"{s.name} · {controller}")
+    sm = result.summary
+    console.print(f"{len(sm)} case(s): {int(sm['collision'].sum())} collision(s), "
+                  f"{int(sm['red_violation'].sum())} red violation(s), "
+                  f"shield active in {sm['shield_steps'].sum() / max(sm['steps'].sum(), 1):.2%} of steps")
+    console.print(f"wrote {out_dir}/")
+
+
+def main() -> None:
+    """Console entry point: bad input is one clear message and exit code 2, never a traceback."""
+    try:
+        app()
+    except InputError as exc:
+        err_console.print(f"[bold red]error:[/bold red] {exc}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""Controllers: map a batch `Snapshot` to proposed accelerations (N,) in m/s^2.
+
+A controller is named on the CLI by a spec, `NAME` or `NAME:key=value,key=value`
+(`idm:T=1.2,s0=3`); parameters are validated by the controller's pydantic model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+from pydantic import Field, PositiveFloat, ValidationError
+
+from sicontrol.config import InputError, StrictModel
+from sicontrol.simulator import Snapshot
+
+
+class Controller(Protocol):
+    name: str
+
+    def reset(self, n: int) -> None: ...
+
+    def act(self, state: Snapshot) -> np.ndarray: ...
+
+
+class IDMParams(StrictModel):
+    """Intelligent Driver Model (Treiber et al. 2000)."""
+
+    v0: PositiveFloat = Field(15.0, description="desired speed (m/s)")
+    T: float = Field(1.5, ge=0, description="safe time headway (s)")
+    s0: float = Field(2.0, ge=0, description="standstill gap (m)")
+    a_max: PositiveFloat = Field(2.0, description="maximum acceleration (m/s^2)")
+    b: PositiveFloat = Field(2.0, description="comfortable deceleration (m/s^2)")
+    delta: PositiveFloat = Field(4.0, description="free-road exponent")
+
+
+def idm_acceleration(v: np.ndarray, gap: np.ndarray, v_leader: np.ndarray, p: IDMParams
+                     ) -> np.ndarray:
+    """a = a_max [1 - (v/v0)^delta - (s*/s)^2], s* = s0 + max(0, vT + v (v - v_L) / (2 sqrt(a_max b))).
+
+    An infinite gap is free road; a gap <= 0 asks for the hardest braking (-inf, clipped later).
+    """
+    s_star = p.s0 + np.maximum(0.0, v * p.T + v * (v - v_leader) / (2.0 * np.sqrt(p.a_max * p.b)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        interaction = np.where(gap > 0, (s_star / np.where(gap > 0, gap, 1.0)) ** 2, np.inf)
+    return p.a_max * (1.0 - (v / p.v0) ** p.delta - interaction)
+
+
+class IDMController:
+    """IDM responding to the effective leader (the LV, or the virtual stop-line vehicle)."""
+
+    def __init__(self, params: IDMParams):
+        self.params = params
+        self.name = "idm"
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, state: Snapshot) -> np.ndarray:
+        return idm_acceleration(state.fv_v, state.eff_gap, state.eff_v, self.params)
+
+
+class ConstantParams(StrictModel):
+    accel: float = Field(0.0, description="the acceleration proposed at every step (m/s^2)")
+
+
+class ConstantController:
+    """A fixed proposal every step: for tests, and as a worst case for the shield."""
+
+    def __init__(self, params: ConstantParams):
+        self.params = params
+        self.name = "constant"
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, state: Snapshot) -> np.ndarray:
+        return np.full(len(state.fv_v), self.params.accel)
+
+
+CONTROLLERS: dict[str, tuple[type[StrictModel], Callable[[StrictModel], Controller]]] = {
+    "idm": (IDMParams, IDMController),
+    "constant": (ConstantParams, ConstantController),
+}
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
+    """`idm:T=1.2,s0=3` -> ('idm', {'T': '1.2', 's0': '3'})."""
+    name, _, rest = spec.partition(":")
+    params: dict[str, str] = {}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise InputError(f"controller parameter '{item}' is not key=value", field=spec)
+        params[key.strip()] = value.strip()
+    return name.strip(), params
+
+
+def make_controller(spec: str) -> Controller:
+    """Build a controller from its spec, with validated parameters."""
+    name, raw = parse_spec(spec)
+    if name not in CONTROLLERS:
+        raise InputError(f"unknown controller '{name}'; expected one of {', '.join(CONTROLLERS)}",
+                         field="--controller")
+    model, factory = CONTROLLERS[name]
+    try:
+        params = model.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise InputError(f"{err['msg']} (expected: {', '.join(model.model_fields)})",
+                         field=f"--controller {name}: {'.'.join(map(str, err['loc']))}") from None
+    controller = factory(params)
+    controller.name = spec
+    return controller

@@ -1,0 +1,74 @@
+"""Per-case summaries: pure functions of a trajectories DataFrame (and the cases' signal plans)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from sicontrol.scenario import Case
+from sicontrol.signal import PHASE_LABELS, PlanArrays
+
+
+STOP_SPEED = 0.1  # m/s: below this upstream of the stop line, the FV has stopped for the signal
+
+
+def crossing_times(traj: pd.DataFrame) -> pd.Series:
+    """Per case, the interpolated time (s) at which fv_x first reaches 0 from upstream; NaN if never."""
+    x = traj["fv_x"].to_numpy()
+    t = traj["t"].to_numpy()
+    case = traj["case"].to_numpy()
+    same = np.r_[False, case[1:] == case[:-1]]
+    prev_x = np.r_[np.nan, x[:-1]]
+    hit = same & (prev_x < 0) & (x >= 0)
+    out = pd.Series(np.nan, index=pd.Index(np.unique(case), name="case"))
+    if hit.any():
+        idx = np.flatnonzero(hit)
+        frac = -prev_x[idx] / (x[idx] - prev_x[idx])
+        tc = t[idx - 1] + frac * (t[idx] - t[idx - 1])
+        first = pd.Series(tc, index=case[idx]).groupby(level=0).first()
+        out.loc[first.index] = first.to_numpy()
+    return out
+
+
+def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] | None = None
+              ) -> pd.DataFrame:
+    """A row per case: outcomes, safety and comfort measures, and its grid values.
+
+    max_decel is the magnitude of the strongest deceleration (m/s^2, >= 0); jerk statistics skip
+    the initial row; steps counts simulated steps (rows after t = 0); stopped: the FV's speed fell
+    below 0.1 m/s upstream of the stop line within the signal's influence distance.
+    """
+    g = traj.groupby("case", sort=True)
+    moving = traj[traj["t"] > 0].groupby("case")
+    out = pd.DataFrame(index=pd.Index([c.index for c in cases], name="case"))
+    grid_cols = sorted({k for c in cases for k in c.values})
+    for k in grid_cols:
+        out[k] = [c.values.get(k) for c in cases]
+    out["collision"] = g["collision"].any()
+    out["red_violation"] = g["red_violation"].any()
+    out["min_gap"] = g["gap"].min()
+    out["min_ttc"] = g["ttc"].min()
+    out["max_decel"] = np.maximum(0.0, -moving["fv_a"].min())
+    out["max_accel"] = moving["fv_a"].max()
+    out["mean_abs_jerk"] = moving["jerk"].apply(lambda j: float(np.mean(np.abs(j))))
+    plan = PlanArrays.from_configs([c.scenario.signal for c in cases])
+    # Without a signal there is no stop line to cross.
+    crossed = crossing_times(traj).reindex(out.index).where(plan.has_signal)
+    out["crossed_at"] = crossed
+    out["crossed_phase"] = ""
+    influence = pd.Series([c.scenario.signal.influence_distance if c.scenario.signal else np.nan
+                           for c in cases], index=out.index)
+    zone = (traj["fv_x"] < 0) & (traj["d_tl"] <= traj["case"].map(influence))
+    upstream = traj[zone].groupby("case")["fv_v"].min()
+    out["stopped"] = (upstream.reindex(out.index) < STOP_SPEED).fillna(False).astype(bool)
+    code, _, _ = plan.phase_at(np.nan_to_num(crossed.to_numpy(), nan=0.0))
+    out["crossed_phase"] = np.where(np.isnan(crossed.to_numpy()), "", PHASE_LABELS[code])
+    out["shield_steps"] = moving["shield"].sum()
+    out["steps"] = moving.size()
+    for col in reward_columns or []:
+        name = "return" if col == "reward" else "return_" + col.removeprefix("r_")
+        out[name] = moving[col].sum()
+    out = out.fillna({"shield_steps": 0, "steps": 0})
+    out["shield_steps"] = out["shield_steps"].astype(int)
+    out["steps"] = out["steps"].astype(int)
+    return out.reset_index()

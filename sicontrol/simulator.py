@@ -1,0 +1,228 @@
+"""The batched simulation core: N follower vehicles, each behind its own leader, stepped in lockstep.
+
+One call of `Simulator.step` advances every case by dt with one numpy operation per quantity; the
+gymnasium env, evaluation and sweeps all drive this class (the env with N = 1).
+
+Order within a step k -> k+1 (all quantities per case, see docs/model.md):
+1. the controller's proposed acceleration is clipped to [a_min, a_max];
+2. the shield checks the gap one step ahead against d_safe to the *effective* leader and, if it
+   would be violated, applies a_min instead;
+3. point-mass kinematics (no reversing); the leader advances along its prebuilt trace;
+4. events: collision (gap to the real LV <= 0, ends the case), stop-line crossing (interpolated
+   time; a red violation if the light is red then), end of horizon or of the road;
+5. the new snapshot: gap, TTC, signal phase, SSD, virtual stop-line vehicle, effective leader.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sicontrol.config import InputError
+from sicontrol.leaders import LeaderTraces, build_leader_traces
+from sicontrol.physics import (braking_distance, integrate, reach_distance, safe_distance,
+                               stopping_sight_distance, time_to_collision)
+from sicontrol.scenario import Case
+from sicontrol.signal import AMBER, RED, PlanArrays
+
+
+@dataclass
+class Snapshot:
+    """Everything known about every case at one instant t (arrays of shape (N,))."""
+
+    t: float
+    fv_x: np.ndarray  # FV front bumper (m)
+    fv_v: np.ndarray  # m/s
+    fv_a: np.ndarray  # acceleration over (t - dt, t] (m/s^2)
+    lv_x: np.ndarray
+    lv_v: np.ndarray
+    lv_a: np.ndarray
+    gap: np.ndarray  # to the real LV: x_LV - length_LV - x_FV (m)
+    dv: np.ndarray  # v_LV - v_FV (m/s)
+    ttc: np.ndarray  # to the real LV, +inf when not closing (s)
+    phase: np.ndarray  # signal code (signal.NONE/GREEN/AMBER/RED)
+    time_left: np.ndarray  # in the current phase (s), +inf without signal
+    time_to_red: np.ndarray  # until the next red starts (s), 0 in red
+    d_tl: np.ndarray  # distance to the stop line -x_FV (m), NaN without signal
+    ssd: np.ndarray  # stopping sight distance (m)
+    margin: np.ndarray  # X = d_tl - SSD (m)
+    virtual: np.ndarray  # bool: the virtual stop-line vehicle is in force
+    eff_gap: np.ndarray  # gap to the effective leader (nearer of LV and virtual vehicle) (m)
+    eff_v: np.ndarray
+    eff_a: np.ndarray
+    lv_beyond: np.ndarray  # bool: the LV is past the stop line
+
+
+@dataclass
+class Transition:
+    """One step's outcome: the action side, the events, and the snapshot it led to."""
+
+    active: np.ndarray  # bool: the case was running during this step
+    a_cmd: np.ndarray  # proposed acceleration, clipped to the limits (m/s^2)
+    shield: np.ndarray  # bool: the shield replaced the proposal by a_min
+    jerk: np.ndarray  # (a_t - a_{t-1}) / dt (m/s^3)
+    collision: np.ndarray
+    crossed: np.ndarray  # bool: crossed the stop line in this step
+    t_cross: np.ndarray  # interpolated crossing time (s), NaN if not crossed
+    red_violation: np.ndarray
+    done: np.ndarray  # bool: the case has ended (after this step)
+    state: Snapshot
+
+
+@dataclass
+class CaseArrays:
+    """Per-case constants of a batch, as arrays."""
+
+    a_min: np.ndarray
+    a_max: np.ndarray
+    v_limit: np.ndarray
+    reaction_time: np.ndarray
+    a_comf: np.ndarray
+    shield: np.ndarray
+    influence: np.ndarray
+    sensor_range: np.ndarray
+    end_position: np.ndarray
+    fv_x0: np.ndarray
+    fv_v0: np.ndarray
+    fv_a0: np.ndarray
+
+    @classmethod
+    def from_cases(cls, cases: list[Case], leaders: LeaderTraces) -> CaseArrays:
+        def col(f) -> np.ndarray:
+            return np.array([f(c.scenario) for c in cases], dtype=float)
+
+        x0 = np.array([c.scenario.follower.position if c.scenario.follower.position is not None
+                       else leaders.x[i, 0] - leaders.length[i] - c.scenario.follower.gap
+                       for i, c in enumerate(cases)], dtype=float)
+        return cls(
+            a_min=col(lambda s: s.vehicle.a_min), a_max=col(lambda s: s.vehicle.a_max),
+            v_limit=col(lambda s: s.vehicle.v_limit),
+            reaction_time=col(lambda s: s.vehicle.reaction_time),
+            a_comf=col(lambda s: s.vehicle.a_comf),
+            shield=np.array([c.scenario.shield for c in cases], dtype=bool),
+            influence=col(lambda s: s.signal.influence_distance if s.signal else 0.0),
+            sensor_range=col(lambda s: s.observation.sensor_range),
+            end_position=col(lambda s: s.end_position if s.end_position is not None else np.inf),
+            fv_x0=x0, fv_v0=col(lambda s: s.follower.speed), fv_a0=col(lambda s: s.follower.acceleration),
+        )
+
+
+class Simulator:
+    """N cases stepped in lockstep. Build with `Simulator.from_cases`, then `reset()` and `step()`."""
+
+    def __init__(self, cases: list[Case], leaders: LeaderTraces | None = None):
+        if not cases:
+            raise InputError("no cases to simulate")
+        dts = {c.scenario.dt for c in cases}
+        if len(dts) > 1:
+            raise InputError(f"all cases of a batch must share dt (got {sorted(dts)})")
+        self.cases = cases
+        self.n = len(cases)
+        self.dt = float(dts.pop())
+        steps = np.array([c.scenario.n_steps for c in cases])
+        self.n_steps = int(steps.max())
+        self.leaders = leaders or build_leader_traces(cases, self.n_steps, self.dt)
+        self.horizon = np.minimum(steps, self.leaders.horizon)
+        self.c = CaseArrays.from_cases(cases, self.leaders)
+        self.plan = PlanArrays.from_configs([c.scenario.signal for c in cases])
+        self.has_signal = self.plan.has_signal
+        # The phase of every case at every step, computed once (the plan is fixed in time).
+        times = np.arange(self.n_steps + 1) * self.dt
+        code, left, to_red = self.plan.phase_at(np.broadcast_to(times, (self.n, len(times))))
+        self._phase, self._time_left, self._to_red = code, left, to_red
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self) -> Snapshot:
+        """Back to t = 0 for every case."""
+        self.k = 0
+        self.done = self.horizon <= 0
+        self.fv_x = self.c.fv_x0.copy()
+        self.fv_v = self.c.fv_v0.copy()
+        self.fv_a = self.c.fv_a0.copy()
+        self.state = self._snapshot()
+        return self.state
+
+    @property
+    def t(self) -> float:
+        return self.k * self.dt
+
+    def _snapshot(self) -> Snapshot:
+        k, c = self.k, self.c
+        lv_x, lv_v, lv_a = self.leaders.x[:, k], self.leaders.v[:, k], self.leaders.a[:, k]
+        x, v = self.fv_x, self.fv_v
+        gap = lv_x - self.leaders.length - x
+        phase = self._phase[:, k]
+        to_red = self._to_red[:, k]
+        d_tl = np.where(self.has_signal, -x, np.nan)
+        ssd = stopping_sight_distance(v, c.reaction_time, c.a_comf)
+        margin = d_tl - ssd
+        # Virtual stopped vehicle at the stop line (paper eq. f_Signal, extended; docs/model.md):
+        # red, or amber when the FV can stop comfortably (X > 0) or cannot reach the line before
+        # red even at a_max up to v_limit -- unless it can no longer stop even at a_min.
+        # (Comparisons with the NaN d_tl of signal-free cases are False, as intended.)
+        upstream = (x < 0.0) & (-x <= c.influence)
+        amber_stop = (margin > 0) | (reach_distance(v, to_red, c.a_max, c.v_limit) < d_tl)
+        amber_stop &= braking_distance(v, c.a_min) <= d_tl
+        virtual = upstream & ((phase == RED) | ((phase == AMBER) & amber_stop))
+        use_virtual = virtual & (d_tl < gap)
+        eff_gap = np.where(use_virtual, d_tl, gap)
+        eff_v = np.where(use_virtual, 0.0, lv_v)
+        eff_a = np.where(use_virtual, 0.0, lv_a)
+        return Snapshot(
+            t=k * self.dt, fv_x=x, fv_v=v, fv_a=self.fv_a, lv_x=lv_x, lv_v=lv_v, lv_a=lv_a,
+            gap=gap, dv=lv_v - v, ttc=time_to_collision(gap, v, lv_v), phase=phase,
+            time_left=self._time_left[:, k], time_to_red=to_red, d_tl=d_tl, ssd=ssd,
+            margin=margin, virtual=virtual, eff_gap=eff_gap, eff_v=eff_v, eff_a=eff_a,
+            lv_beyond=lv_x >= 0.0,
+        )
+
+    # -- dynamics ------------------------------------------------------------------------------
+    def shield_check(self, a_cmd: np.ndarray) -> np.ndarray:
+        """True where the proposal would bring the gap one step ahead below d_safe."""
+        s, c, dt = self.state, self.c, self.dt
+        # Displacements over one step from x = 0, the leader holding its current acceleration.
+        fv_move, v_next, _ = integrate(0.0, s.fv_v, a_cmd, dt)
+        lv_move, lv_v_next, _ = integrate(0.0, s.eff_v, s.eff_a, dt)
+        gap_next = s.eff_gap + lv_move - fv_move
+        return c.shield & (gap_next < safe_distance(v_next, lv_v_next, c.reaction_time, c.a_min))
+
+    def step(self, accel: np.ndarray) -> Transition:
+        """Advance every running case by dt under the controllers' accelerations (m/s^2)."""
+        if self.k >= self.n_steps:
+            raise RuntimeError("the batch has reached its horizon; call reset()")
+        c, dt = self.c, self.dt
+        active = ~self.done
+        a_cmd = np.minimum(np.maximum(np.asarray(accel, dtype=float).reshape(self.n), c.a_min), c.a_max)
+        shield = self.shield_check(a_cmd) & active
+        a_applied = np.where(shield, c.a_min, a_cmd)
+        x_old = self.fv_x
+        x_new, v_new, a_eff = integrate(x_old, self.fv_v, a_applied, dt)
+        jerk = (a_eff - self.fv_a) / dt
+        if not active.all():
+            x_new = np.where(active, x_new, x_old)
+            v_new = np.where(active, v_new, self.fv_v)
+            a_eff = np.where(active, a_eff, self.fv_a)
+            jerk = np.where(active, jerk, 0.0)
+        self.fv_x, self.fv_v, self.fv_a = x_new, v_new, a_eff
+        self.k += 1
+        self.state = s = self._snapshot()
+
+        collision = active & (s.gap <= 0.0)
+        crossed = active & self.has_signal & (x_old < 0.0) & (x_new >= 0.0)
+        t_cross = np.full(self.n, np.nan)
+        red_violation = np.zeros(self.n, dtype=bool)
+        if crossed.any():
+            frac = -x_old[crossed] / (x_new[crossed] - x_old[crossed])
+            t_cross[crossed] = (self.k - 1 + frac) * dt
+            code, _, _ = self.plan.phase_at(np.where(crossed, t_cross, 0.0))
+            red_violation = crossed & (code == RED)
+        self.done = self.done | collision | (self.k >= self.horizon) | (x_new >= c.end_position)
+        return Transition(active=active, a_cmd=a_cmd, shield=shield, jerk=jerk, collision=collision,
+                          crossed=crossed, t_cross=t_cross, red_violation=red_violation,
+                          done=self.done.copy(), state=s)
+
+    @property
+    def all_done(self) -> bool:
+        return bool(self.done.all()) or self.k >= self.n_steps

@@ -1,0 +1,83 @@
+import pandas as pd
+import pytest
+import yaml
+
+from sicontrol.rollout import TRAJECTORY_COLUMNS
+
+from conftest import write_scenario
+
+GOOD = """name: t
+duration: 4
+signal: {offset: 10}
+leader: {kind: profile, initial_speed: 10, initial_position: -40}
+follower: {speed: 10, gap: 20}
+grid:
+  follower.speed: [8, 10]
+"""
+
+BAD = [
+    ("missing field", GOOD.replace("duration: 4\n", ""), "duration", "required field is missing"),
+    ("unknown field", GOOD + "colour: red\n", "colour", "line 8"),
+    ("wrong type", GOOD.replace("initial_speed: 10", "initial_speed: fast"), "leader.initial_speed",
+     "line 4"),
+    ("dt <= 0", GOOD + "dt: -0.04\n", "dt", "greater than 0"),
+    ("zero phase", GOOD.replace("signal: {offset: 10}",
+                                "signal:\n  phases: [{name: green, duration: 0}]"),
+     "signal.phases.0.duration", "line 4"),
+    ("bad grid path", GOOD.replace("follower.speed:", "follower.sped:"), "grid.follower.sped",
+     "names no field"),
+    ("bad yaml", GOOD + "grid: [unclosed\n", None, "invalid YAML"),
+]
+
+
+@pytest.mark.parametrize("label, text, field, expected", BAD, ids=[b[0] for b in BAD])
+def test_bad_scenarios_exit_2_with_field_and_no_traceback(cli, tmp_path, label, text, field, expected):
+    p = write_scenario(tmp_path, text)
+    for args in (["scenarios", "validate", str(p)], ["eval", "--scenario", str(p), "--out",
+                                                     str(tmp_path / "out")]):
+        r = cli(*args)
+        assert r.returncode == 2, r.stderr
+        assert "Traceback" not in r.stderr + r.stdout
+        assert str(p) in r.stderr
+        if field:
+            assert field in r.stderr
+        assert expected in r.stderr
+
+
+def test_missing_file_and_bad_controller_exit_2(cli, tmp_path):
+    r = cli("eval", "--scenario", str(tmp_path / "nope.yaml"))
+    assert r.returncode == 2 and "no such scenario" in r.stderr and "Traceback" not in r.stderr
+    r = cli("eval", "--scenario", "hard_brake", "--controller", "idm:T=abc", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "T" in r.stderr and "Traceback" not in r.stderr
+    r = cli("eval", "--scenario", "hard_brake", "--controller", "pid", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "unknown controller" in r.stderr
+
+
+def test_eval_writes_results_and_never_overwrites(cli, tmp_path):
+    p = write_scenario(tmp_path, GOOD)
+    out = tmp_path / "run"
+    r = cli("eval", "--scenario", str(p), "--controller", "idm", "--out", str(out), "--plot")
+    assert r.returncode == 0, r.stderr
+    traj = pd.read_parquet(out / "trajectories.parquet")
+    assert list(traj.columns) == TRAJECTORY_COLUMNS
+    assert set(traj["case"]) == {0, 1} and len(traj) == 2 * 101
+    summary = pd.read_csv(out / "summary.csv")
+    for col in ("case", "follower.speed", "collision", "red_violation", "min_gap", "min_ttc",
+                "max_decel", "max_accel", "mean_abs_jerk", "crossed_at", "crossed_phase",
+                "shield_steps", "steps"):
+        assert col in summary.columns
+    assert summary["steps"].tolist() == [100, 100]
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    assert config["scenario"]["grid"] == {"follower.speed": [8, 10]}
+    assert config["controller"] == "idm" and "versions" in config["provenance"]
+    assert (out / "plots" / "case_000.png").stat().st_size > 1000
+    assert "2 case(s): 0 collision(s)" in r.stdout
+    again = cli("eval", "--scenario", str(p), "--out", str(out))
+    assert again.returncode == 2 and "never" in again.stderr
+
+
+def test_scenarios_list_and_show(cli):
+    r = cli("scenarios", "list")
+    assert r.returncode == 0 and "signal_matrix" in r.stdout and "128" in r.stdout
+    r = cli("scenarios", "show", "signal-matrix")
+    assert r.returncode == 0 and "128 case(s)" in r.stdout and "follower.acceleration" in r.stdout

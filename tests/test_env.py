@@ -1,0 +1,67 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import sicontrol
+from sicontrol.env import SignalisedIntersectionEnv, accel_to_action, action_to_accel
+from sicontrol.scenario import load_scenario
+
+
+def test_action_mapping_is_piecewise():
+    u = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+    assert action_to_accel(u, -4.0, 2.0).tolist() == [-4.0, -2.0, 0.0, 1.0, 2.0]
+    assert accel_to_action(action_to_accel(u, -4.0, 2.0), -4.0, 2.0) == pytest.approx(u)
+
+
+@pytest.mark.parametrize("scenario", ["ou_leader", "hard_brake", "signal_matrix"])
+def test_checkers_pass(scenario):
+    check_env(SignalisedIntersectionEnv(scenario))
+    sb3_check_env(SignalisedIntersectionEnv(scenario))
+
+
+def test_make_with_default_and_scenario_object():
+    env = gym.make(sicontrol.ENV_ID)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    env2 = gym.make(sicontrol.ENV_ID, scenario=load_scenario("hard_brake"))
+    obs, _ = env2.reset(seed=0)
+    # hard_brake: v = 11 of 15, dv = 0, gap 25 of 200; no signal -> d_tl reads the range, light 0
+    assert obs.tolist() == pytest.approx([11 / 15, 0.0, 25 / 200, 1.0, 0, 0, 0])
+
+
+def test_reset_seed_reproduces_episode_and_picks_cases():
+    env = SignalisedIntersectionEnv("ou_leader")
+    runs = []
+    for _ in range(2):
+        obs, info = env.reset(seed=5)
+        traj = [obs]
+        for _ in range(50):
+            traj.append(env.step(np.array([0.3], dtype=np.float32))[0])
+        runs.append((info["case"], np.array(traj)))
+    assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
+    picked = {env.reset(seed=s)[1]["case"] for s in range(30)}
+    assert len(picked) > 5
+
+
+def test_info_and_signal_features():
+    scenario = load_scenario("signal_matrix")
+    scenario.observation.spat = True
+    env = SignalisedIntersectionEnv(scenario)
+    obs, _ = env.reset(options={"case": 8})   # offsets vary slowest: offset 5 s, green, 11 s left
+    assert obs[4:7].tolist() == [1, 0, 0] and obs[7] == pytest.approx(11 / 45)
+    _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+    assert info["accel"] == pytest.approx(2.0) and info["light"] == "green"
+    assert not info["shield"] and not info["collision"] and not (term or trunc)
+
+
+def test_collision_terminates_without_shield():
+    scenario = load_scenario("hard_brake").model_copy(update={"shield": False})
+    env = SignalisedIntersectionEnv(scenario)
+    env.reset(seed=0)
+    for _ in range(10000):
+        _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+        if term or trunc:
+            break
+    assert term and info["collision"] and info["gap"] <= 0
