@@ -19,12 +19,17 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Deep-RL longitudinal control at a signalised intersection.")
 scenarios_app = typer.Typer(no_args_is_help=True, help="List, show and validate scenarios.")
 app.add_typer(scenarios_app, name="scenarios")
+rewards_app = typer.Typer(no_args_is_help=True, help="Show and plot the composite reward.")
+app.add_typer(rewards_app, name="rewards")
 
 # Off a terminal rich assumes 80 columns; summaries are wider than that.
 console = Console(width=None if sys.stdout.isatty() else 160)
 err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
 
 RUNS_DIR = Path("runs")
+
+RewardsOpt = Annotated[Optional[Path], typer.Option(
+    "--rewards", help="rewards file (overrides the scenario's; default rewards.yaml)")]
 
 
 def _fmt(v: object) -> str:
@@ -93,6 +98,38 @@ def scenarios_validate(files: Annotated[list[str], typer.Argument(help="scenario
         console.print(f"[green]ok[/green] {f}: {s.name}, {len(expand_cases(s))} case(s)")
 
 
+# -- rewards -------------------------------------------------------------------------------
+@rewards_app.command("show")
+def rewards_show(rewards: RewardsOpt = None) -> None:
+    """The terms, weights and parameters of a rewards file."""
+    from sicontrol.rewards import load_rewards
+
+    config = load_rewards(rewards)
+    table = Table(title=f"Composite reward: {config.source}")
+    for col in ("term", "weight", "range of f", "parameters", "f"):
+        table.add_column(col)
+    for spec, weight, params in config.terms:
+        lo, hi = spec.bounds
+        table.add_row(spec.name, f"{weight:g}", f"[{lo:g}, {hi:g}]",
+                      ", ".join(f"{k}={v}" for k, v in params.model_dump().items()), spec.doc)
+    console.print(table)
+    console.print(f"at a collision (gap <= 0) only '{config.collision_term}' counts")
+
+
+@rewards_app.command("plot")
+def rewards_plot(rewards: RewardsOpt = None,
+                 out: Annotated[Path, typer.Option("--out", help="PNG file")] = Path("rewards.png")
+                 ) -> None:
+    """Each term's shape over its input, like the paper's figures."""
+    from sicontrol.plots import plot_reward_terms
+    from sicontrol.rewards import load_rewards
+    from sicontrol.runs import save_figure
+
+    fig = plot_reward_terms(load_rewards(rewards))
+    save_figure(out, fig)
+    console.print(f"wrote {out}")
+
+
 # -- eval ------------------------------------------------------------------------------------
 @app.command("eval")
 def eval_cmd(
@@ -102,20 +139,23 @@ def eval_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
     plot: Annotated[bool, typer.Option("--plot", help="write a figure per case (first few)")] = False,
     plot_cases: Annotated[int, typer.Option(help="how many cases --plot draws")] = 6,
+    rewards: RewardsOpt = None,
 ) -> None:
     """Run a controller on every case of a scenario; write trajectories.parquet and summary.csv."""
     from sicontrol.controllers import make_controller
     from sicontrol.evaluation import evaluate
+    from sicontrol.rewards import resolve_rewards
     from sicontrol.runs import new_run_dir, timestamp
     from sicontrol.scenario import expand_cases, load_scenario
 
     s = load_scenario(scenario)
     ctrl = make_controller(controller)
+    reward_config = resolve_rewards(rewards, s)
     n_cases = len(expand_cases(s))
     out_dir = new_run_dir(out, RUNS_DIR, f"eval-{s.name}-{controller.split(':')[0]}-{timestamp()}")
     with progress_bar(f"{s.name} × {n_cases} case(s)") as bar:
         task = bar.add_task(f"{s.name} × {n_cases} case(s)", total=s.n_steps)
-        result = evaluate(s, ctrl, out_dir, plot=plot, plot_cases=plot_cases,
+        result = evaluate(s, ctrl, out_dir, rewards=reward_config, plot=plot, plot_cases=plot_cases,
                           progress=lambda k, n: bar.update(task, completed=k, total=n))
     cols = [c for c in result.summary.columns if not c.startswith("return_")]
     print_table(result.summary[cols], f"{s.name} · {controller}")

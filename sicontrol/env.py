@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from sicontrol.rewards import CompositeReward, RewardConfig, resolve_rewards
 from sicontrol.scenario import Case, Scenario, expand_cases, load_scenario
 from sicontrol.signal import AMBER, GREEN, PHASE_LABELS, RED
 from sicontrol.simulator import Simulator, Transition
@@ -75,12 +77,20 @@ class SignalisedIntersectionEnv(gym.Env):
 
     metadata = {"render_modes": [], "render_fps": 25}
 
-    def __init__(self, scenario: str | Scenario | None = None, reward: RewardFn | None = None,
+    def __init__(self, scenario: str | Scenario | None = None,
+                 rewards: str | Path | RewardConfig | RewardFn | None = None,
                  decision_interval: float | None = None):
+        """`rewards`: a rewards file, a RewardConfig, or any callable Transition -> {'reward': ...};
+        by default the scenario's own rewards file, else the shipped rewards.yaml."""
         self.scenario = scenario if isinstance(scenario, Scenario) else \
             load_scenario(scenario or DEFAULT_SCENARIO)
         self.cases = expand_cases(self.scenario)
-        self.reward_fn = reward
+        if isinstance(rewards, RewardConfig):
+            self.reward_fn = CompositeReward(rewards)
+        elif callable(rewards):
+            self.reward_fn = rewards
+        else:
+            self.reward_fn = CompositeReward(resolve_rewards(rewards, self.scenario))
         dt = self.scenario.dt
         self.action_repeat = max(1, int(round((decision_interval or dt) / dt)))
         self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND,
@@ -120,9 +130,8 @@ class SignalisedIntersectionEnv(gym.Env):
             tr = sim.step(accel)
             shield |= bool(tr.shield[0])
             red |= bool(tr.red_violation[0])
-            if self.reward_fn is not None:
-                for name, value in self.reward_fn(tr).items():
-                    terms[name] = terms.get(name, 0.0) + float(value[0])
+            for name, value in self.reward_fn(tr).items():
+                terms[name] = terms.get(name, 0.0) + float(value[0])
             if tr.done[0]:
                 break
         s = tr.state

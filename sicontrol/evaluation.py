@@ -11,7 +11,8 @@ import pandas as pd
 
 from sicontrol.controllers import Controller
 from sicontrol.metrics import summarize
-from sicontrol.rollout import RewardFn, rollout
+from sicontrol.rewards import CompositeReward, RewardConfig, resolve_rewards
+from sicontrol.rollout import rollout
 from sicontrol.runs import provenance, save_figure, write_csv, write_parquet, write_yaml
 from sicontrol.scenario import Scenario, expand_cases
 
@@ -31,14 +32,19 @@ def resolved_config(scenario: Scenario, extra: dict[str, Any] | None = None) -> 
 
 
 def evaluate(scenario: Scenario, controller: Controller, out_dir: Path,
-             reward: RewardFn | None = None, reward_config: dict[str, Any] | None = None,
-             plot: bool = False, plot_cases: int = 6,
+             rewards: RewardConfig | None = None, plot: bool = False, plot_cases: int = 6,
              progress: Callable[[int, int], None] | None = None) -> EvalResult:
-    """Run every case of `scenario` under `controller`; write trajectories, summary and config."""
+    """Run every case of `scenario` under `controller`; write trajectories, summary and config.
+
+    The reward (default: the scenario's rewards file, else rewards.yaml) adds a column r_<term> per
+    term and `reward` to the trajectories, and return_<term> and `return` to the summary.
+    """
     cases = expand_cases(scenario)
+    rewards = rewards or resolve_rewards(None, scenario)
     write_yaml(out_dir / "config.yaml",
-               resolved_config(scenario, {"controller": controller.name, "rewards": reward_config}))
-    result = rollout(cases, controller, reward=reward, progress=progress)
+               resolved_config(scenario, {"controller": controller.name,
+                                          "rewards": rewards.to_dict()}))
+    result = rollout(cases, controller, reward=CompositeReward(rewards), progress=progress)
     traj = result.trajectories
     reward_cols = [c for c in traj.columns if c.startswith("r_")] + (["reward"] if "reward" in traj
                                                                      else [])

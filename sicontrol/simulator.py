@@ -58,8 +58,10 @@ class Snapshot:
 class Transition:
     """One step's outcome: the action side, the events, and the snapshot it led to."""
 
+    dt: float
     active: np.ndarray  # bool: the case was running during this step
     a_cmd: np.ndarray  # proposed acceleration, clipped to the limits (m/s^2)
+    a_cmd_prev: np.ndarray  # the previous step's proposal (the initial acceleration at first)
     shield: np.ndarray  # bool: the shield replaced the proposal by a_min
     jerk: np.ndarray  # (a_t - a_{t-1}) / dt (m/s^3)
     collision: np.ndarray
@@ -122,15 +124,19 @@ class Simulator:
         self.dt = float(dts.pop())
         steps = np.array([c.scenario.n_steps for c in cases])
         self.n_steps = int(steps.max())
-        self.leaders = leaders or build_leader_traces(cases, self.n_steps, self.dt)
-        self.horizon = np.minimum(steps, self.leaders.horizon)
-        self.c = CaseArrays.from_cases(cases, self.leaders)
+        leaders = leaders or build_leader_traces(cases, self.n_steps, self.dt)
+        self.horizon = np.minimum(steps, leaders.horizon)
+        self.c = CaseArrays.from_cases(cases, leaders)
+        self.lv_length = leaders.length
         self.plan = PlanArrays.from_configs([c.scenario.signal for c in cases])
         self.has_signal = self.plan.has_signal
         # The phase of every case at every step, computed once (the plan is fixed in time).
         times = np.arange(self.n_steps + 1) * self.dt
         code, left, to_red = self.plan.phase_at(np.broadcast_to(times, (self.n, len(times))))
-        self._phase, self._time_left, self._to_red = code, left, to_red
+        # Per-step data time-major, so that each step reads contiguous rows, not strided columns.
+        tm = np.ascontiguousarray
+        self._lv_x, self._lv_v, self._lv_a = tm(leaders.x.T), tm(leaders.v.T), tm(leaders.a.T)
+        self._phase, self._time_left, self._to_red = tm(code.T), tm(left.T), tm(to_red.T)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -141,6 +147,7 @@ class Simulator:
         self.fv_x = self.c.fv_x0.copy()
         self.fv_v = self.c.fv_v0.copy()
         self.fv_a = self.c.fv_a0.copy()
+        self.a_cmd = self.c.fv_a0.copy()
         self.state = self._snapshot()
         return self.state
 
@@ -150,11 +157,11 @@ class Simulator:
 
     def _snapshot(self) -> Snapshot:
         k, c = self.k, self.c
-        lv_x, lv_v, lv_a = self.leaders.x[:, k], self.leaders.v[:, k], self.leaders.a[:, k]
+        lv_x, lv_v, lv_a = self._lv_x[k], self._lv_v[k], self._lv_a[k]
         x, v = self.fv_x, self.fv_v
-        gap = lv_x - self.leaders.length - x
-        phase = self._phase[:, k]
-        to_red = self._to_red[:, k]
+        gap = lv_x - self.lv_length - x
+        phase = self._phase[k]
+        to_red = self._to_red[k]
         d_tl = np.where(self.has_signal, -x, np.nan)
         ssd = stopping_sight_distance(v, c.reaction_time, c.a_comf)
         margin = d_tl - ssd
@@ -173,7 +180,7 @@ class Simulator:
         return Snapshot(
             t=k * self.dt, fv_x=x, fv_v=v, fv_a=self.fv_a, lv_x=lv_x, lv_v=lv_v, lv_a=lv_a,
             gap=gap, dv=lv_v - v, ttc=time_to_collision(gap, v, lv_v), phase=phase,
-            time_left=self._time_left[:, k], time_to_red=to_red, d_tl=d_tl, ssd=ssd,
+            time_left=self._time_left[k], time_to_red=to_red, d_tl=d_tl, ssd=ssd,
             margin=margin, virtual=virtual, eff_gap=eff_gap, eff_v=eff_v, eff_a=eff_a,
             lv_beyond=lv_x >= 0.0,
         )
@@ -206,6 +213,8 @@ class Simulator:
             a_eff = np.where(active, a_eff, self.fv_a)
             jerk = np.where(active, jerk, 0.0)
         self.fv_x, self.fv_v, self.fv_a = x_new, v_new, a_eff
+        a_cmd_prev = self.a_cmd
+        self.a_cmd = np.where(active, a_cmd, a_cmd_prev)
         self.k += 1
         self.state = s = self._snapshot()
 
@@ -219,7 +228,7 @@ class Simulator:
             code, _, _ = self.plan.phase_at(np.where(crossed, t_cross, 0.0))
             red_violation = crossed & (code == RED)
         self.done = self.done | collision | (self.k >= self.horizon) | (x_new >= c.end_position)
-        return Transition(active=active, a_cmd=a_cmd, shield=shield, jerk=jerk, collision=collision,
+        return Transition(dt=dt, active=active, a_cmd=a_cmd, a_cmd_prev=a_cmd_prev, shield=shield, jerk=jerk, collision=collision,
                           crossed=crossed, t_cross=t_cross, red_violation=red_violation,
                           done=self.done.copy(), state=s)
 

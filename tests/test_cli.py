@@ -1,3 +1,4 @@
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -59,7 +60,9 @@ def test_eval_writes_results_and_never_overwrites(cli, tmp_path):
     r = cli("eval", "--scenario", str(p), "--controller", "idm", "--out", str(out), "--plot")
     assert r.returncode == 0, r.stderr
     traj = pd.read_parquet(out / "trajectories.parquet")
-    assert list(traj.columns) == TRAJECTORY_COLUMNS
+    terms = ["signal", "ttc", "efficiency", "acceleration", "jerk", "speed", "collision"]
+    assert list(traj.columns) == TRAJECTORY_COLUMNS + [f"r_{t}" for t in terms] + ["reward"]
+    assert np.allclose(traj[[f"r_{t}" for t in terms]].sum(axis=1), traj["reward"])
     assert set(traj["case"]) == {0, 1} and len(traj) == 2 * 101
     summary = pd.read_csv(out / "summary.csv")
     for col in ("case", "follower.speed", "collision", "red_violation", "min_gap", "min_ttc",
@@ -67,6 +70,9 @@ def test_eval_writes_results_and_never_overwrites(cli, tmp_path):
                 "shield_steps", "steps"):
         assert col in summary.columns
     assert summary["steps"].tolist() == [100, 100]
+    returns = traj[traj["t"] > 0].groupby("case")["reward"].sum()
+    assert summary["return"].to_numpy() == pytest.approx(returns.to_numpy())
+    assert "return_efficiency" in summary.columns
     config = yaml.safe_load((out / "config.yaml").read_text())
     assert config["scenario"]["grid"] == {"follower.speed": [8, 10]}
     assert config["controller"] == "idm" and "versions" in config["provenance"]
@@ -81,3 +87,28 @@ def test_scenarios_list_and_show(cli):
     assert r.returncode == 0 and "signal_matrix" in r.stdout and "128" in r.stdout
     r = cli("scenarios", "show", "signal-matrix")
     assert r.returncode == 0 and "128 case(s)" in r.stdout and "follower.acceleration" in r.stdout
+
+
+def test_rewards_file_precedence(cli, tmp_path):
+    only_speed = "terms:\n  speed: {weight: 1, params: {v_limit: 1.0}}\n  collision: {weight: 50, params: {}}\n"
+    (tmp_path / "mine.yaml").write_text(only_speed)
+    (tmp_path / "other.yaml").write_text(only_speed.replace("speed:", "acceleration:").replace(
+        "{v_limit: 1.0}", "{a_min: -4, a_max: 2, accel: applied}"))
+    p = write_scenario(tmp_path, GOOD + "rewards: mine.yaml\n")
+    r = cli("eval", "--scenario", str(p), "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    cols = pd.read_parquet(tmp_path / "a" / "trajectories.parquet").columns
+    assert "r_speed" in cols and "r_ttc" not in cols
+    r = cli("eval", "--scenario", str(p), "--rewards", str(tmp_path / "other.yaml"),
+            "--out", str(tmp_path / "b"))
+    cols = pd.read_parquet(tmp_path / "b" / "trajectories.parquet").columns
+    assert "r_acceleration" in cols and "r_speed" not in cols
+    config = yaml.safe_load((tmp_path / "b" / "config.yaml").read_text())
+    assert config["rewards"]["source"].endswith("other.yaml")
+
+
+def test_rewards_show_and_plot(cli, tmp_path):
+    r = cli("rewards", "show")
+    assert r.returncode == 0 and "efficiency" in r.stdout and "50" in r.stdout
+    r = cli("rewards", "plot", "--out", str(tmp_path / "r.png"))
+    assert r.returncode == 0 and (tmp_path / "r.png").stat().st_size > 10000

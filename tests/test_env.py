@@ -65,3 +65,17 @@ def test_collision_terminates_without_shield():
         if term or trunc:
             break
     assert term and info["collision"] and info["gap"] <= 0
+
+
+def test_reward_through_the_registry_with_terms_in_info():
+    env = SignalisedIntersectionEnv("hard_brake")
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+    parts = [v for k, v in info.items() if k.startswith("r_")]
+    assert len(parts) == 7 and reward == pytest.approx(sum(parts))
+    # a = 1 m/s^2 applied: 0.3 * -sqrt(1/2); jerk 25 m/s^3: 2 * -(25/150)^(1/4)
+    assert info["r_acceleration"] == pytest.approx(-0.3 * np.sqrt(0.5))
+    assert info["r_jerk"] == pytest.approx(-2 * (25 / 150) ** 0.25)
+    env0 = SignalisedIntersectionEnv("hard_brake", rewards=lambda tr: {"reward": np.zeros(1)})
+    env0.reset(seed=0)
+    assert env0.step(np.array([0.5], dtype=np.float32))[1] == 0.0

@@ -1,0 +1,60 @@
+"""Cost of the composite reward relative to one batched simulator step, at N = 4096.
+
+Run: .venv/bin/python benchmarks/bench_reward.py [--n 4096] [--steps 1500]
+Both are timed in the same loop on the same transitions (IDM driving the cases of a shipped
+scenario, replicated to N with fresh leader seeds), so the ratio is robust to machine load. Two
+workloads: the signal matrix (signal-dominated) and ou_leader (car-following through the signal).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+from sicontrol.controllers import make_controller
+from sicontrol.rewards import CompositeReward, load_rewards
+from sicontrol.scenario import expand_cases, load_scenario
+from sicontrol.simulator import Simulator
+
+
+def measure(scenario: str, n: int, steps: int) -> tuple[float, float]:
+    base = expand_cases(load_scenario(scenario))
+    cases = []
+    for i in range(n):
+        c = copy.copy(base[i % len(base)])
+        c.index, c.seed = i, i
+        cases.append(c)
+    sim = Simulator(cases)
+    idm = make_controller("idm")
+    reward = CompositeReward(load_rewards())
+    state = sim.reset()
+    t_step = t_reward = 0.0
+    done = 0
+    while done < steps and not sim.all_done:
+        accel = idm.act(state)
+        t0 = time.perf_counter()
+        tr = sim.step(accel)
+        t1 = time.perf_counter()
+        reward(tr)
+        t2 = time.perf_counter()
+        t_step += t1 - t0
+        t_reward += t2 - t1
+        state = tr.state
+        done += 1
+    return t_step / done, t_reward / done
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=4096)
+    ap.add_argument("--steps", type=int, default=1500)
+    args = ap.parse_args()
+    for scenario in ("signal_matrix", "ou_leader"):
+        step, rew = measure(scenario, args.n, args.steps)
+        print(f"{scenario:<14} N = {args.n}: simulator step {1e3 * step:.3f} ms, composite reward "
+              f"{1e3 * rew:.3f} ms, ratio reward/step = {rew / step:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,183 @@
+"""The paper's reward terms (section 3.2), one pure function each over a batch `Transition`.
+
+Each term sees the state after the step (`tr.state`) and the action of the step. docs/model.md states
+each equation exactly as computed here.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, NonNegativeFloat, PositiveFloat
+
+from sicontrol.physics import stopping_sight_distance
+from sicontrol.rewards.registry import TermParams, register_term
+from sicontrol.signal import AMBER, RED
+from sicontrol.simulator import Transition
+
+LeaderChoice = Literal["real", "effective"]
+AccelChoice = Literal["applied", "proposed"]
+
+
+def _leader(tr: Transition, which: LeaderChoice) -> tuple[np.ndarray, np.ndarray]:
+    s = tr.state
+    return (s.gap, s.lv_v) if which == "real" else (s.eff_gap, s.eff_v)
+
+
+def _accel(tr: Transition, which: AccelChoice) -> np.ndarray:
+    """a_t: the applied (after the shield, as realised) or the proposed acceleration."""
+    return tr.state.fv_a if which == "applied" else tr.a_cmd
+
+
+def _jerk(tr: Transition, which: AccelChoice) -> np.ndarray:
+    """(a_t - a_{t-1}) / dt of the applied or the proposed acceleration."""
+    return tr.jerk if which == "applied" else (tr.a_cmd - tr.a_cmd_prev) / tr.dt
+
+
+def masked(mask: np.ndarray, fn, *arrays: np.ndarray) -> np.ndarray:
+    """fn(*arrays) where `mask`, 0 elsewhere, computing fn only on the masked elements.
+
+    Most terms are zero for most cases at any step (no LV near, no amber, no speeding), so
+    evaluating them on the few cases that matter keeps the reward cheap at large N.
+    """
+    if mask.all():
+        return fn(*arrays)
+    out = np.zeros(len(mask))
+    idx = np.flatnonzero(mask)
+    if len(idx):
+        out[idx] = fn(*(a[idx] for a in arrays))
+    return out
+
+
+def headway_efficiency(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigma: float
+                       ) -> np.ndarray:
+    """Normalised log-normal pdf of the gap, peaked at S* = s0 + v T: f = pdf(S) / pdf(S*) in (0, 1].
+
+    With mu = ln S* + sigma^2 (mode at S*), pdf(S)/pdf(S*) = (S*/S) exp(-((ln S - mu)^2 - sigma^4)
+    / (2 sigma^2)), which simplifies exactly to exp(-(ln(S/S*))^2 / (2 sigma^2)). f = 0 for S <= 0.
+    """
+    positive = gap > 0
+    return np.where(positive, _efficiency_of_positive(np.where(positive, gap, 1.0), v, s0, T, sigma),
+                    0.0)
+
+
+def _efficiency_of_positive(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigma: float
+                            ) -> np.ndarray:
+    """`headway_efficiency` for gaps known to be > 0."""
+    u = np.log(gap / (s0 + v * T))
+    return np.exp(u * u * (-0.5 / sigma**2))
+
+
+class TTCParams(TermParams):
+    threshold: PositiveFloat = Field(description="TTC threshold (s); paper 4")
+    leader: LeaderChoice = Field(description="which leader's gap: real LV or effective leader")
+
+
+@register_term("ttc", TTCParams, bounds=(-1.0, 0.0))
+def ttc(tr: Transition, p: TTCParams) -> np.ndarray:
+    """f = (TTC/TTC_thr)^2 - 1 for 0 <= TTC < TTC_thr, else 0; TTC = S/(v_FV - v_L) when closing."""
+    gap, v_lead = _leader(tr, p.leader)
+    # TTC < thr  <=>  gap < thr (v_FV - v_L) while closing; TTC/thr = max(gap, 0) / (thr closing).
+    reach = (tr.state.fv_v - v_lead) * p.threshold
+    inside = (reach > 0) & (gap < reach)
+
+    def f(gap, reach):
+        ratio = np.maximum(gap, 0.0) / reach
+        return ratio * ratio - 1.0
+    return masked(inside, f, gap, reach)
+
+
+class EfficiencyParams(TermParams):
+    s0: PositiveFloat = Field(description="standstill gap (m); paper 2")
+    T: NonNegativeFloat = Field(description="safe time headway (s); paper 1.5")
+    sigma: PositiveFloat = Field(description="log-normal sigma; paper 1")
+    range: PositiveFloat = Field(description="no LV within this gap (m): f = 0")
+    leader: LeaderChoice = Field(description="which leader's gap: real LV or effective leader")
+
+
+@register_term("efficiency", EfficiencyParams, bounds=(0.0, 1.0))
+def efficiency(tr: Transition, p: EfficiencyParams) -> np.ndarray:
+    """Distance-headway efficiency: pdf(S)/pdf(S*) of a log-normal with mode S* = s0 + v T."""
+    gap, _ = _leader(tr, p.leader)
+    return masked((gap > 0) & (gap <= p.range),
+                  lambda gap, v: _efficiency_of_positive(gap, v, p.s0, p.T, p.sigma), gap, tr.state.fv_v)
+
+
+class SignalParams(TermParams):
+    s0: PositiveFloat = Field(description="standstill gap to the virtual vehicle (m)")
+    T: NonNegativeFloat = Field(description="safe time headway (s)")
+    sigma: PositiveFloat = Field(description="log-normal sigma")
+    reaction_time: NonNegativeFloat = Field(description="T_r in SSD (s); paper 1.5")
+    a_comf: float = Field(lt=0, description="comfortable deceleration in SSD (m/s^2); paper -2")
+    influence_distance: PositiveFloat = Field(description="the signal acts within d_tl <= this (m)")
+    accel: AccelChoice = Field(description="which acceleration 'decelerating' refers to")
+
+
+@register_term("signal", SignalParams, bounds=(-1.0, 1.0))
+def signal(tr: Transition, p: SignalParams) -> np.ndarray:
+    """Amber, X <= 0, a < 0, LV past the line: (d_tl/SSD)^2 - 1; amber X > 0 or red: f_Eff(d_tl); else 0."""
+    s = tr.state
+    # Only cases upstream (d_tl > 0) and near the line need arithmetic; red ones only f_Eff.
+    zone = (s.fv_x < 0) & (s.d_tl <= p.influence_distance)
+    red = zone & (s.phase == RED)
+    amber = zone & (s.phase == AMBER)
+    out = masked(red, lambda d, v: _efficiency_of_positive(d, v, p.s0, p.T, p.sigma), s.d_tl, s.fv_v)
+
+    def amber_value(d_tl, v, a, lv_beyond):
+        ssd = stopping_sight_distance(v, p.reaction_time, p.a_comf)
+        stop = d_tl > ssd
+        go = ~stop & (a < 0) & lv_beyond
+        # Where `go` applies, 0 < d_tl <= SSD, so the ratio is in (0, 1].
+        ratio = d_tl / np.where(go, ssd, 1.0)
+        return np.where(stop, _efficiency_of_positive(d_tl, v, p.s0, p.T, p.sigma),
+                        np.where(go, ratio * ratio - 1.0, 0.0))
+    if amber.any():
+        out = out + masked(amber, amber_value, s.d_tl, s.fv_v, _accel(tr, p.accel), s.lv_beyond)
+    return out
+
+
+class ComfortParams(TermParams):
+    a_min: float = Field(lt=0, description="maximum deceleration (m/s^2); paper -4")
+    a_max: PositiveFloat = Field(description="maximum acceleration (m/s^2); paper 2")
+    accel: AccelChoice = Field(description="penalise the applied or the proposed acceleration")
+
+
+@register_term("acceleration", ComfortParams, bounds=(-1.0, 0.0))
+def acceleration(tr: Transition, p: ComfortParams) -> np.ndarray:
+    """f = -sqrt(a/a_min) for a <= 0, -sqrt(a/a_max) for a > 0 (asymmetric)."""
+    a = _accel(tr, p.accel)
+
+    def f(a):
+        a = np.clip(a, p.a_min, p.a_max)
+        return -np.sqrt(a * np.where(a <= 0, 1.0 / p.a_min, 1.0 / p.a_max))
+    return masked(a != 0, f, a)
+
+
+@register_term("jerk", ComfortParams, bounds=(-1.0, 0.0))
+def jerk(tr: Transition, p: ComfortParams) -> np.ndarray:
+    """f = -(|j| / ((a_max - a_min)/dt))^(1/4), j = (a_t - a_{t-1})/dt."""
+    scale = tr.dt / (p.a_max - p.a_min)  # 1 / j_max
+    j = _jerk(tr, p.accel)
+    return masked(j != 0, lambda j: -np.sqrt(np.sqrt(np.minimum(np.abs(j) * scale, 1.0))), j)
+
+
+class SpeedParams(TermParams):
+    v_limit: PositiveFloat = Field(description="speed limit (m/s); paper 15")
+
+
+@register_term("speed", SpeedParams, bounds=(-np.inf, 0.0))
+def speed(tr: Transition, p: SpeedParams) -> np.ndarray:
+    """f = -((v - v_limit)/v_limit)^2 when v > v_limit, else 0."""
+    v = tr.state.fv_v
+    return masked(v > p.v_limit, lambda v: -(((v - p.v_limit) / p.v_limit) ** 2), v)
+
+
+class NoParams(TermParams):
+    pass
+
+
+@register_term("collision", NoParams, bounds=(-1.0, 0.0))
+def collision(tr: Transition, p: NoParams) -> np.ndarray:
+    """f = -1 at a collision (gap to the real LV <= 0), else 0; weight 50 gives the paper's -50."""
+    return np.where(tr.state.gap <= 0.0, -1.0, 0.0)

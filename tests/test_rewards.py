@@ -1,0 +1,193 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from sicontrol.config import InputError
+from sicontrol.rewards import TERMS, CompositeReward, load_rewards, parse_rewards
+from sicontrol.rewards.registry import probe_transition
+from sicontrol.rewards.terms import (ComfortParams, EfficiencyParams, NoParams, SignalParams,
+                                     SpeedParams, TTCParams, acceleration, collision, efficiency,
+                                     jerk, signal, speed, ttc)
+from sicontrol.signal import AMBER, GREEN, RED
+
+TTC = TTCParams(threshold=4.0, leader="real")
+EFF = EfficiencyParams(s0=2.0, T=1.5, sigma=1.0, range=200.0, leader="real")
+SIG = SignalParams(s0=2.0, T=1.5, sigma=1.0, reaction_time=1.5, a_comf=-2.0,
+                   influence_distance=200.0, accel="applied")
+COMFORT = ComfortParams(a_min=-4.0, a_max=2.0, accel="applied")
+
+
+def lognormal_pdf(x, mu, sigma):
+    return math.exp(-(math.log(x) - mu) ** 2 / (2 * sigma**2)) / (x * sigma * math.sqrt(2 * math.pi))
+
+
+def test_ttc_hand_values_and_threshold_edge():
+    # closing at 5 m/s: gap 10 -> TTC 2 -> (2/4)^2 - 1 = -0.75; gap 20 -> TTC 4 exactly -> 0
+    tr = probe_transition(gap=[10.0, 20.0, 0.0, 30.0], fv_v=15.0, lv_v=[10.0, 10.0, 10.0, 20.0])
+    assert ttc(tr, TTC).tolist() == [pytest.approx(-0.75), 0.0, -1.0, 0.0]
+
+
+def test_ttc_effective_leader_sees_the_virtual_vehicle():
+    tr = probe_transition(gap=100.0, lv_v=15.0, eff_gap=30.0, eff_v=0.0, fv_v=15.0)
+    assert ttc(tr, TTC)[0] == 0.0
+    eff = TTCParams(threshold=4.0, leader="effective")
+    assert ttc(tr, eff)[0] == pytest.approx((2 / 4) ** 2 - 1)
+
+
+def test_efficiency_is_the_normalised_lognormal_pdf():
+    v = 10.0
+    s_star = 2 + v * 1.5     # 17 m
+    mu = math.log(s_star) + 1.0
+    gaps = [s_star, 5.0, 40.0, 250.0]
+    f = efficiency(probe_transition(gap=gaps, fv_v=v), EFF)
+    assert f[0] == pytest.approx(1.0)                       # S = S*: the peak
+    for got, s in zip(f[1:3], gaps[1:3]):
+        assert got == pytest.approx(lognormal_pdf(s, mu, 1.0) / lognormal_pdf(s_star, mu, 1.0))
+    assert f[3] == 0.0                                      # no LV within range
+    assert f[1] < f[2]                                      # steeper below S* than above
+    assert efficiency(probe_transition(gap=-1.0), EFF)[0] == 0.0
+
+
+def test_signal_cases():
+    # v = 10: SSD = 15 + 25 = 40 m.
+    # Amber, X = 0 exactly (d_tl = 40), braking, LV past the line: (40/40)^2 - 1 = 0
+    base = dict(fv_v=10.0, phase=AMBER, lv_beyond=True, fv_a=-1.0)
+    at_zero = signal(probe_transition(d_tl=40.0, fv_x=-40.0, **base), SIG)[0]
+    assert at_zero == pytest.approx(0.0)
+    # Amber, X < 0 (d_tl = 20): (20/40)^2 - 1 = -0.75; not braking: 0; LV not past the line: 0
+    assert signal(probe_transition(d_tl=20.0, fv_x=-20.0, **base), SIG)[0] == pytest.approx(-0.75)
+    assert signal(probe_transition(d_tl=20.0, fv_x=-20.0, **(base | {"fv_a": 0.0})), SIG)[0] == 0.0
+    assert signal(probe_transition(d_tl=20.0, fv_x=-20.0, **(base | {"lv_beyond": False})),
+                  SIG)[0] == 0.0
+    # Amber X > 0 and red: efficiency against the virtual vehicle at the line
+    s_star, mu = 17.0, math.log(17.0) + 1.0
+    expected = lognormal_pdf(60.0, mu, 1.0) / lognormal_pdf(s_star, mu, 1.0)
+    for phase in (AMBER, RED):
+        got = signal(probe_transition(d_tl=60.0, fv_x=-60.0, fv_v=10.0, phase=phase), SIG)[0]
+        assert got == pytest.approx(expected)
+    # Green, beyond the line, or beyond the influence distance: 0
+    assert signal(probe_transition(d_tl=60.0, fv_x=-60.0, phase=GREEN), SIG)[0] == 0.0
+    assert signal(probe_transition(d_tl=-5.0, fv_x=5.0, phase=RED), SIG)[0] == 0.0
+    assert signal(probe_transition(d_tl=250.0, fv_x=-250.0, phase=RED), SIG)[0] == 0.0
+
+
+def test_acceleration_is_asymmetric():
+    a = [-4.0, -1.0, 0.0, 0.5, 2.0]
+    f = acceleration(probe_transition(fv_a=a), COMFORT)
+    assert f.tolist() == pytest.approx([-1.0, -0.5, 0.0, -0.5, -1.0])
+    proposed = ComfortParams(a_min=-4.0, a_max=2.0, accel="proposed")
+    assert acceleration(probe_transition(fv_a=0.0, a_cmd=-4.0), proposed)[0] == -1.0
+
+
+def test_jerk_hand_values():
+    # max |j| = 6 / 0.04 = 150 m/s^3; j = 150/16 -> -(1/16)^(1/4) = -0.5
+    j = [0.0, 150.0 / 16, -150.0]
+    tr = probe_transition(fv_a=[0.0, 150.0 / 16 * 0.04, -4.0], jerk=j)
+    assert jerk(tr, COMFORT).tolist() == pytest.approx([0.0, -0.5, -1.0])
+    proposed = ComfortParams(a_min=-4.0, a_max=2.0, accel="proposed")
+    tr = probe_transition(a_cmd=2.0, a_cmd_prev=-4.0)
+    assert jerk(tr, proposed)[0] == pytest.approx(-1.0)
+
+
+def test_speed_and_collision():
+    f = speed(probe_transition(fv_v=[14.0, 15.0, 18.0]), SpeedParams(v_limit=15.0))
+    assert f.tolist() == pytest.approx([0.0, 0.0, -0.04])    # ((18-15)/15)^2 = 0.04
+    assert collision(probe_transition(gap=[1.0, 0.0, -0.5]), NoParams()).tolist() == [0, -1, -1]
+
+
+def test_composite_weights_and_collision_rule():
+    config = load_rewards()
+    reward = CompositeReward(config)
+    tr = probe_transition(gap=[10.0, -0.2], eff_gap=[10.0, -0.2], fv_v=12.0, lv_v=10.0, fv_a=1.0)
+    out = reward(tr)
+    parts = sum(out[k] for k in out if k.startswith("r_"))
+    assert np.allclose(parts, out["reward"])
+    # Collision: only w7 * f_col = 50 * -1
+    assert out["reward"][1] == pytest.approx(-50.0)
+    # No collision: the weighted sum of the hand-checked terms
+    expected = (1.5 * ttc(tr, TTCParams(threshold=4.0, leader="effective"))[0]
+                + 1.5 * efficiency(tr, EFF)[0] + 0.3 * -math.sqrt(0.5))
+    assert out["reward"][0] == pytest.approx(expected)
+
+
+def test_shipped_rewards_is_the_papers_table():
+    config = load_rewards()
+    weights = {spec.name: w for spec, w, _ in config.terms}
+    assert weights == {"signal": 1, "ttc": 1.5, "efficiency": 1.5, "acceleration": 0.3, "jerk": 2,
+                       "speed": 2, "collision": 50}
+    params = {spec.name: p for spec, _, p in config.terms}
+    assert params["ttc"].threshold == 4 and params["efficiency"].s0 == 2 and params["efficiency"].T == 1.5
+    assert params["signal"].reaction_time == 1.5 and params["signal"].a_comf == -2
+    assert params["jerk"].a_min == -4 and params["jerk"].a_max == 2 and params["speed"].v_limit == 15
+
+
+finite = st.floats(-1e4, 1e4, allow_nan=False)
+nonneg = st.floats(0, 100, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(gap=finite, eff_gap=finite, v=nonneg, lv_v=nonneg, a=st.floats(-4, 2), a_prev=st.floats(-4, 2),
+       d_tl=finite, phase=st.sampled_from([0, 1, 2, 3]), beyond=st.booleans())
+def test_every_term_stays_in_its_documented_range(gap, eff_gap, v, lv_v, a, a_prev, d_tl, phase, beyond):
+    tr = probe_transition(gap=gap, eff_gap=eff_gap, fv_v=v, lv_v=lv_v, eff_v=lv_v, fv_a=a,
+                          jerk=(a - a_prev) / 0.04, a_cmd=a, a_cmd_prev=a_prev, d_tl=d_tl, fv_x=-d_tl,
+                          phase=phase, lv_beyond=beyond)
+    for spec, _, params in load_rewards().terms:
+        f = spec.fn(tr, params)
+        lo, hi = spec.bounds
+        assert np.all(np.isfinite(f)), spec.name
+        assert np.all((f >= lo - 1e-12) & (f <= hi + 1e-12)), (spec.name, f)
+
+
+GOOD = """terms:
+  ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}
+  collision: {weight: 50, params: {}}
+"""
+
+
+@pytest.mark.parametrize("text, field, words", [
+    (GOOD.replace("ttc:", "ttx:"), "terms.ttx", "unknown term"),
+    (GOOD.replace("threshold: 4.0, ", ""), "terms.ttc.params.threshold", "missing"),
+    (GOOD.replace("leader: real", "leader: real, colour: 1"), "terms.ttc.params.colour", "unknown"),
+    (GOOD.replace("weight: 1.5", "weight: heavy"), "terms.ttc.weight", "number"),
+    (GOOD.replace("leader: real", "leader: nearest"), "terms.ttc.params.leader", "real"),
+])
+def test_bad_rewards_files(tmp_path, cli, text, field, words):
+    p = tmp_path / "r.yaml"
+    p.write_text(text)
+    with pytest.raises(InputError) as err:
+        load_rewards(p)
+    assert err.value.field == field and words in err.value.message and err.value.line == 2
+    r = cli("rewards", "show", "--rewards", str(p))
+    assert r.returncode == 2 and field in r.stderr and str(p) in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_user_term_from_imports(tmp_path):
+    (tmp_path / "my_terms.py").write_text('''
+import numpy as np
+from pydantic import Field
+from sicontrol.rewards import TermParams, register_term
+
+class P(TermParams):
+    v_des: float
+
+@register_term("desired_speed_test", P, bounds=(-1.0, 0.0))
+def desired_speed_test(tr, p):
+    """-|v - v_des| / v_des, clipped."""
+    return -np.minimum(np.abs(tr.state.fv_v - p.v_des) / p.v_des, 1.0)
+''')
+    (tmp_path / "r.yaml").write_text("imports: [my_terms.py]\n" + GOOD +
+                                     "  desired_speed_test: {weight: 2, params: {v_des: 15}}\n")
+    config = load_rewards(tmp_path / "r.yaml")
+    out = CompositeReward(config)(probe_transition(fv_v=12.0, gap=300.0))
+    assert out["r_desired_speed_test"][0] == pytest.approx(-2 * 3 / 15)
+    assert "desired_speed_test" in TERMS
+
+
+def test_zero_weight_switches_a_term_off():
+    data = {"terms": {"ttc": {"weight": 0, "params": {"threshold": 4, "leader": "real"}},
+                      "collision": {"weight": 50, "params": {}}}}
+    assert [s.name for s, _, _ in parse_rewards(data).terms] == ["collision"]
