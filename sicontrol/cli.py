@@ -21,6 +21,8 @@ scenarios_app = typer.Typer(no_args_is_help=True, help="List, show and validate 
 app.add_typer(scenarios_app, name="scenarios")
 rewards_app = typer.Typer(no_args_is_help=True, help="Show and plot the composite reward.")
 app.add_typer(rewards_app, name="rewards")
+data_app = typer.Typer(no_args_is_help=True, help="Import recordings into leader-follower pairs.")
+app.add_typer(data_app, name="data")
 
 # Off a terminal rich assumes 80 columns; summaries are wider than that.
 console = Console(width=None if sys.stdout.isatty() else 160)
@@ -73,7 +75,7 @@ def scenarios_list() -> None:
     for path in sorted(SCENARIO_DIR.glob("*.yaml")):
         s = load_scenario(path)
         table.add_row(path.name, s.name, str(len(expand_cases(s))), f"{s.duration:g}", s.leader.kind,
-                      "yes" if s.signal else "no")
+                      "dataset" if s.uses_dataset else "yes" if s.signal else "no")
     console.print(table)
 
 
@@ -128,6 +130,72 @@ def rewards_plot(rewards: RewardsOpt = None,
     fig = plot_reward_terms(load_rewards(rewards))
     save_figure(out, fig)
     console.print(f"wrote {out}")
+
+
+# -- data ----------------------------------------------------------------------------------
+CorridorOpt = Annotated[Path, typer.Option("--corridor", help="corridor YAML")]
+DatasetOut = Annotated[Path, typer.Option("--out", help="new dataset directory, e.g. data/pairs/NAME")]
+
+
+def _report_dataset(table: pd.DataFrame, out: Path) -> None:
+    counts = table.groupby(["split", "phase_on_arrival"]).size().unstack(fill_value=0)
+    print_table(counts.reset_index(), f"{len(table)} pair(s) in {out}")
+    console.print(f"duration: median {table['duration'].median():.1f} s, "
+                  f"min {table['duration'].min():.1f} s; wrote {out}/")
+
+
+@data_app.command("import-pneuma")
+def data_import_pneuma(
+    files: Annotated[list[Path], typer.Argument(help="raw pNEUMA files (.csv or .csv.gz)")],
+    corridor: CorridorOpt, out: DatasetOut,
+    skip_bad_rows: Annotated[bool, typer.Option(help="skip malformed lines and report them")] = False,
+) -> None:
+    """Project raw pNEUMA tracks onto a corridor, pair them, smooth them, split them 60/40."""
+    from sicontrol.data.corridor import load_corridor
+    from sicontrol.data.pairs import import_pneuma
+    from sicontrol.runs import new_run_dir
+
+    c = load_corridor(corridor)
+    out_dir = new_run_dir(out, out.parent, out.name)
+    try:
+        table, bad = import_pneuma(files, c, out_dir, skip_bad_rows, {"corridor_file": str(corridor)})
+    except BaseException:
+        if out_dir.exists() and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
+    if len(bad):
+        err_console.print(f"[yellow]warning:[/yellow] {bad.summary()}")
+    _report_dataset(table, out_dir)
+
+
+@data_app.command("import-csv")
+def data_import_csv(
+    files: Annotated[list[Path], typer.Argument(help="long-format CSV files, a row per vehicle and sample")],
+    corridor: CorridorOpt, out: DatasetOut,
+    id_col: Annotated[str, typer.Option(help="vehicle id column")] = "id",
+    time_col: Annotated[str, typer.Option(help="time column (s, see --time-scale)")] = "t",
+    x_col: Annotated[str, typer.Option(help="position along the road")] = "x",
+    lane_col: Annotated[Optional[str], typer.Option(help="lane column (names as in the corridor)")] = None,
+    speed_col: Annotated[Optional[str], typer.Option(help="recorded speed, kept raw")] = None,
+    accel_col: Annotated[Optional[str], typer.Option(help="recorded acceleration, kept raw")] = None,
+    type_col: Annotated[Optional[str], typer.Option(help="vehicle type (filtered by the corridor)")] = None,
+    time_scale: Annotated[float, typer.Option(help="time units to seconds (0.001 for ms)")] = 1.0,
+) -> None:
+    """Import long-format recordings (NGSIM, highD exports, your own) in road coordinates."""
+    from sicontrol.data.corridor import load_corridor
+    from sicontrol.data.pairs import import_long_csv
+    from sicontrol.runs import new_run_dir
+
+    c = load_corridor(corridor)
+    out_dir = new_run_dir(out, out.parent, out.name)
+    try:
+        table = import_long_csv(files, c, out_dir, id_col, time_col, x_col, lane_col, speed_col,
+                                accel_col, type_col, time_scale)
+    except BaseException:
+        if out_dir.exists() and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
+    _report_dataset(table, out_dir)
 
 
 # -- eval ------------------------------------------------------------------------------------

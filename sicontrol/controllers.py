@@ -13,13 +13,20 @@ import numpy as np
 from pydantic import Field, PositiveFloat, ValidationError
 
 from sicontrol.config import InputError, StrictModel
-from sicontrol.simulator import Snapshot
+from sicontrol.simulator import Simulator, Snapshot
 
 
 class Controller(Protocol):
-    name: str
+    """`reset(sim)` before an episode batch; `act(state)` once per step for all cases.
 
-    def reset(self, n: int) -> None: ...
+    `enforce_limits = False` (the human replay) exempts the proposals from the acceleration limits
+    and the shield: a recording is reproduced as it happened.
+    """
+
+    name: str
+    enforce_limits: bool
+
+    def reset(self, sim: Simulator) -> None: ...
 
     def act(self, state: Snapshot) -> np.ndarray: ...
 
@@ -50,11 +57,13 @@ def idm_acceleration(v: np.ndarray, gap: np.ndarray, v_leader: np.ndarray, p: ID
 class IDMController:
     """IDM responding to the effective leader (the LV, or the virtual stop-line vehicle)."""
 
+    enforce_limits = True
+
     def __init__(self, params: IDMParams):
         self.params = params
         self.name = "idm"
 
-    def reset(self, n: int) -> None:
+    def reset(self, sim: Simulator) -> None:
         pass
 
     def act(self, state: Snapshot) -> np.ndarray:
@@ -68,20 +77,70 @@ class ConstantParams(StrictModel):
 class ConstantController:
     """A fixed proposal every step: for tests, and as a worst case for the shield."""
 
+    enforce_limits = True
+
     def __init__(self, params: ConstantParams):
         self.params = params
         self.name = "constant"
 
-    def reset(self, n: int) -> None:
+    def reset(self, sim: Simulator) -> None:
         pass
 
     def act(self, state: Snapshot) -> np.ndarray:
         return np.full(len(state.fv_v), self.params.accel)
 
 
+class HumanParams(StrictModel):
+    pass
+
+
+class HumanController:
+    """Replays the recorded human follower of each pair (cases from a dataset leader).
+
+    The FV is put at the recorded position and speed every step (`replay`), so the human is
+    measured by the same code as every controller but not re-simulated; limits and shield do not
+    apply (it is a recording, not a controller).
+    """
+
+    enforce_limits = False
+
+    def __init__(self, params: HumanParams):
+        self.name = "human"
+        self.target: np.ndarray | None = None
+        self.position: np.ndarray | None = None
+
+    def reset(self, sim: Simulator) -> None:
+        missing = [c.index for c in sim.cases if "pair" not in c.extra]
+        if missing:
+            raise InputError("the human controller replays recorded followers: the scenario's "
+                             "leader must be a pair dataset (leader: {kind: recorded, dataset: ...})",
+                             field="--controller human")
+        grid = np.arange(sim.n_steps + 1) * sim.dt
+        self.target = np.empty((sim.n_steps + 1, sim.n))
+        self.position = np.empty((sim.n_steps + 1, sim.n))
+        for i, case in enumerate(sim.cases):
+            pair = case.extra["pair"]
+            rel = pair["t"] - pair["t"][0]
+            self.target[:, i] = np.interp(grid, rel, np.maximum(pair["fv_v"], 0))
+            self.position[:, i] = np.interp(grid, rel, pair["fv_x"])
+        self.dt = sim.dt
+
+    def _next(self, state: Snapshot) -> int:
+        return min(int(round(state.t / self.dt)) + 1, len(self.target) - 1)
+
+    def act(self, state: Snapshot) -> np.ndarray:
+        return (self.target[self._next(state)] - state.fv_v) / self.dt
+
+    def replay(self, state: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+        """The recorded (x, v) one step after `state`."""
+        k = self._next(state)
+        return self.position[k], self.target[k]
+
+
 CONTROLLERS: dict[str, tuple[type[StrictModel], Callable[[StrictModel], Controller]]] = {
     "idm": (IDMParams, IDMController),
     "constant": (ConstantParams, ConstantController),
+    "human": (HumanParams, HumanController),
 }
 
 

@@ -197,6 +197,12 @@ def build_leader_traces(cases: list[Case], n_steps: int, dt: float) -> LeaderTra
             x[idx], v[idx], a[idx] = ou_traces(leaders, [cases[i].seed for i in idx], n_steps, dt)
         elif kind is RecordedLeader:
             for i, ld in zip(idx, leaders):
+                pair = cases[i].extra.get("pair")
+                if pair is not None:
+                    df = pd.DataFrame({"t": pair["t"], "x": pair["lv_x"], "v": pair["lv_v"],
+                                       "a": pair["lv_a"]})
+                    x[i], v[i], a[i], horizon[i] = resample(df, n_steps, dt)
+                    continue
                 path = (cases[i].scenario.base_dir / ld.path)
                 try:
                     x[i], v[i], a[i], horizon[i] = resample(read_trajectory(path), n_steps, dt,

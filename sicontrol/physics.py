@@ -49,10 +49,10 @@ def reach_distance(v: np.ndarray, horizon: np.ndarray, a_max: np.ndarray | float
                    v_limit: np.ndarray | float) -> np.ndarray:
     """Distance covered in `horizon` s accelerating at a_max up to v_limit from speed v (m).
 
-    A vehicle already above v_limit holds its speed.
+    A vehicle already above v_limit, or with a_max = 0, holds its speed.
     """
     horizon = np.maximum(horizon, 0.0)
-    t_up = np.maximum((v_limit - v) / a_max, 0.0)
+    t_up = np.where(a_max > 0, np.maximum((v_limit - v) / np.maximum(a_max, 1e-12), 0.0), 0.0)
     t_acc = np.minimum(horizon, t_up)
     v_top = v + a_max * t_acc
     return (v + v_top) * 0.5 * t_acc + v_top * (horizon - t_acc)

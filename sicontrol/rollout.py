@@ -42,7 +42,8 @@ def rollout(cases: list[Case], controller: Controller, reward: RewardFn | None =
     """Step every case to its end in lockstep; one `controller.act` call per step for the batch."""
     sim = simulator or Simulator(cases)
     state = sim.reset()
-    controller.reset(sim.n)
+    controller.reset(sim)
+    limits = getattr(controller, "enforce_limits", True)
     n = sim.n
     rows: list[dict[str, np.ndarray]] = []
     first = _state_columns(state)
@@ -51,7 +52,8 @@ def rollout(cases: list[Case], controller: Controller, reward: RewardFn | None =
     rows.append(first)
     reward_rows: list[dict[str, np.ndarray]] = []
     while not sim.all_done:
-        tr = sim.step(controller.act(state))
+        replay = controller.replay(state) if hasattr(controller, "replay") else None
+        tr = sim.step(controller.act(state), enforce_limits=limits, replay=replay)
         state = tr.state
         row = _state_columns(state)
         row.update(fv_a_cmd=tr.a_cmd, jerk=tr.jerk, shield=tr.shield, red_violation=tr.red_violation,

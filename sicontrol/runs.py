@@ -50,8 +50,9 @@ def write_csv(path: Path, df: pd.DataFrame) -> Path:
     return atomic_write(path, lambda p: df.to_csv(p, index=False))
 
 
-def write_parquet(path: Path, df: pd.DataFrame) -> Path:
-    return atomic_write(path, lambda p: df.to_parquet(p, index=False))
+def write_parquet(path: Path, df: pd.DataFrame, compression_level: int = 3) -> Path:
+    return atomic_write(path, lambda p: df.to_parquet(p, index=False, compression="zstd",
+                                                      compression_level=compression_level))
 
 
 def save_figure(path: Path, fig: Any, dpi: int = 110) -> Path:

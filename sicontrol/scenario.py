@@ -43,6 +43,9 @@ class SignalConfig(StrictModel):
     offset: float = Field(0.0, description="cycle time at t = 0 (s): the FV's entry point in the cycle")
     influence_distance: PositiveFloat = Field(200.0, description="distance upstream of the stop line "
                                               "within which the signal acts on the FV (m)")
+    go_accel: float | None = Field(0.0, ge=0, description=(
+        "in amber, the FV must stop if it cannot reach the line before red accelerating at this "
+        "(m/s^2, up to v_limit); 0: at its current speed; null: at the vehicle's a_max"))
 
     @property
     def cycle(self) -> float:
@@ -115,12 +118,24 @@ class OULeader(StrictModel):
 
 
 class RecordedLeader(StrictModel):
-    """A leader replayed from a trajectory file (CSV or Parquet: t, x, v, optional a)."""
+    """A leader replayed from a trajectory file (t, x, v, optional a) or from an imported pair
+    dataset (one case per pair; the FV starts as the recorded human follower did)."""
 
     kind: Literal["recorded"]
-    path: str = Field(description="trajectory file, relative to the scenario file")
+    path: str | None = Field(None, description="trajectory file (CSV/Parquet), relative to the scenario")
+    dataset: str | None = Field(None, description="pair dataset directory (sictl data import-*)")
+    split: Literal["train", "test", "all"] = Field("all", description="which pairs of the dataset")
+    pairs: list[int] | None = Field(None, description="only these pair ids")
     start_time: float | None = Field(None, description="recording time taken as t = 0 (s); default first")
     length: float = Field(0.0, ge=0, description="subtracted from the gap (m)")
+
+    @model_validator(mode="after")
+    def _source(self) -> RecordedLeader:
+        if (self.path is None) == (self.dataset is None):
+            raise ValueError("give exactly one of 'path' (a trajectory file) or 'dataset'")
+        if self.dataset is None and (self.pairs is not None or self.split != "all"):
+            raise ValueError("'split' and 'pairs' need a 'dataset'")
+        return self
 
 
 Leader = Annotated[Union[ProfileLeader, OULeader, RecordedLeader], Field(discriminator="kind")]
@@ -174,7 +189,7 @@ class Scenario(StrictModel):
     vehicle: VehicleLimits = Field(default_factory=VehicleLimits)
     signal: SignalConfig | None = None
     leader: Leader
-    follower: FollowerInit
+    follower: FollowerInit | None = Field(None, description="required unless the leader is a dataset")
     shield: bool = Field(True, description="the kinematic safety shield")
     end_position: float | None = Field(None, description="the episode ends when the FV passes x (m)")
     observation: ObservationConfig = Field(default_factory=ObservationConfig)
@@ -188,7 +203,19 @@ class Scenario(StrictModel):
     def _consistent(self) -> Scenario:
         if self.duration < self.dt:
             raise ValueError(f"duration ({self.duration}) must be at least one step dt ({self.dt})")
+        from_data = isinstance(self.leader, RecordedLeader) and self.leader.dataset is not None
+        if from_data and self.follower is not None:
+            raise ValueError("with a dataset leader the FV starts as the recorded human follower: "
+                             "omit 'follower'")
+        if from_data and self.signal is not None:
+            raise ValueError("with a dataset leader the signal comes from the dataset: omit 'signal'")
+        if not from_data and self.follower is None:
+            raise ValueError("'follower' is required (its initial speed and position or gap)")
         return self
+
+    @property
+    def uses_dataset(self) -> bool:
+        return isinstance(self.leader, RecordedLeader) and self.leader.dataset is not None
 
     @property
     def source(self) -> Path | None:
@@ -311,4 +338,38 @@ def expand_cases(scenario: Scenario) -> list[Case]:
                              field=err.field, line=err.line) from None
         case_scenario._source = scenario.source
         cases.append(Case(index=index, values=values, scenario=case_scenario, seed=int(seeds[index])))
+    if scenario.uses_dataset:
+        cases = _expand_pairs(cases, file, root)
     return cases
+
+
+def _expand_pairs(cases: list[Case], file: Path | None, root) -> list[Case]:
+    """One case per recorded pair: the pair's LV, the FV at the human's initial state, the
+    dataset's signal plan at the pair's start time."""
+    from sicontrol.data.dataset import load_dataset, resolve_dataset_path
+
+    out: list[Case] = []
+    for base in cases:
+        s = base.scenario
+        try:
+            ds = load_dataset(resolve_dataset_path(s.leader.dataset, s.base_dir))
+            ids = ds.pair_ids(s.leader.split, s.leader.pairs)
+        except InputError as exc:
+            raise InputError(exc.message, file=file, field=exc.field or "leader.dataset",
+                             line=node_line(root, ["leader", "dataset"])) from None
+        plan = ds.signal
+        for pid in ids:
+            pair = ds.pair(pid)
+            t0 = float(pair["t"][0])
+            signal = plan.model_copy(update={"offset": float((plan.offset + t0) % plan.cycle)})
+            follower = FollowerInit(speed=max(float(pair["fv_v"][0]), 0.0),
+                                    acceleration=float(pair["fv_a"][0]),
+                                    position=float(pair["fv_x"][0]))
+            duration = min(s.duration, float(pair["t"][-1] - t0))
+            case_scenario = s.model_copy(update={"signal": signal, "duration": duration,
+                                                 "follower": follower})
+            case_scenario._source = s.source
+            out.append(Case(index=len(out), values={**base.values, "pair_id": pid},
+                            scenario=case_scenario, seed=base.seed,
+                            extra={"pair": pair, "dataset": str(ds.path)}))
+    return out

@@ -85,6 +85,7 @@ class CaseArrays:
     influence: np.ndarray
     sensor_range: np.ndarray
     end_position: np.ndarray
+    go_accel: np.ndarray
     fv_x0: np.ndarray
     fv_v0: np.ndarray
     fv_a0: np.ndarray
@@ -106,6 +107,8 @@ class CaseArrays:
             influence=col(lambda s: s.signal.influence_distance if s.signal else 0.0),
             sensor_range=col(lambda s: s.observation.sensor_range),
             end_position=col(lambda s: s.end_position if s.end_position is not None else np.inf),
+            go_accel=col(lambda s: s.vehicle.a_max if s.signal is None or s.signal.go_accel is None
+                         else s.signal.go_accel),
             fv_x0=x0, fv_v0=col(lambda s: s.follower.speed), fv_a0=col(lambda s: s.follower.acceleration),
         )
 
@@ -167,10 +170,10 @@ class Simulator:
         margin = d_tl - ssd
         # Virtual stopped vehicle at the stop line (paper eq. f_Signal, extended; docs/model.md):
         # red, or amber when the FV can stop comfortably (X > 0) or cannot reach the line before
-        # red even at a_max up to v_limit -- unless it can no longer stop even at a_min.
+        # red at go_accel up to v_limit -- unless it can no longer stop even at a_min.
         # (Comparisons with the NaN d_tl of signal-free cases are False, as intended.)
         upstream = (x < 0.0) & (-x <= c.influence)
-        amber_stop = (margin > 0) | (reach_distance(v, to_red, c.a_max, c.v_limit) < d_tl)
+        amber_stop = (margin > 0) | (reach_distance(v, to_red, c.go_accel, c.v_limit) < d_tl)
         amber_stop &= braking_distance(v, c.a_min) <= d_tl
         virtual = upstream & ((phase == RED) | ((phase == AMBER) & amber_stop))
         use_virtual = virtual & (d_tl < gap)
@@ -195,17 +198,31 @@ class Simulator:
         gap_next = s.eff_gap + lv_move - fv_move
         return c.shield & (gap_next < safe_distance(v_next, lv_v_next, c.reaction_time, c.a_min))
 
-    def step(self, accel: np.ndarray) -> Transition:
-        """Advance every running case by dt under the controllers' accelerations (m/s^2)."""
+    def step(self, accel: np.ndarray, enforce_limits: bool = True,
+             replay: tuple[np.ndarray, np.ndarray] | None = None) -> Transition:
+        """Advance every running case by dt under the controllers' accelerations (m/s^2).
+
+        `enforce_limits=False` takes the accelerations as given: no clipping, no shield. `replay`
+        = (x, v) after the step puts the FV exactly there (a recorded human follower); its
+        acceleration is then (v' - v)/dt like any other's.
+        """
         if self.k >= self.n_steps:
             raise RuntimeError("the batch has reached its horizon; call reset()")
         c, dt = self.c, self.dt
         active = ~self.done
-        a_cmd = np.minimum(np.maximum(np.asarray(accel, dtype=float).reshape(self.n), c.a_min), c.a_max)
-        shield = self.shield_check(a_cmd) & active
+        a_cmd = np.asarray(accel, dtype=float).reshape(self.n)
+        if enforce_limits:
+            a_cmd = np.minimum(np.maximum(a_cmd, c.a_min), c.a_max)
+            shield = self.shield_check(a_cmd) & active
+        else:
+            shield = np.zeros(self.n, dtype=bool)
         a_applied = np.where(shield, c.a_min, a_cmd)
         x_old = self.fv_x
-        x_new, v_new, a_eff = integrate(x_old, self.fv_v, a_applied, dt)
+        if replay is None:
+            x_new, v_new, a_eff = integrate(x_old, self.fv_v, a_applied, dt)
+        else:
+            x_new, v_new = np.asarray(replay[0], float), np.maximum(np.asarray(replay[1], float), 0)
+            a_eff = (v_new - self.fv_v) / dt
         jerk = (a_eff - self.fv_a) / dt
         if not active.all():
             x_new = np.where(active, x_new, x_old)

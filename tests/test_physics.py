@@ -50,8 +50,9 @@ def test_reach_distance_accelerates_then_cruises():
     assert reach_distance(np.array(10.0), np.array(3.0), 2.0, 15.0) == pytest.approx(38.75)
     # Short horizon: 10*1 + 1 = 11 m
     assert reach_distance(np.array(10.0), np.array(1.0), 2.0, 15.0) == pytest.approx(11.0)
-    # At the limit: cruise 15 * 3 = 45 m (the clearing reach)
+    # At the limit: cruise 15 * 3 = 45 m (the clearing reach); no acceleration: cruise
     assert reach_distance(np.array(15.0), np.array(3.0), 2.0, 15.0) == pytest.approx(45.0)
+    assert reach_distance(np.array(10.0), np.array(3.0), 0.0, 15.0) == pytest.approx(30.0)
 
 
 def test_idm_hand_computed():

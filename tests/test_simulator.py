@@ -12,7 +12,7 @@ from conftest import write_scenario
 SIGNAL = """
 name: sig
 duration: 60
-signal: {{offset: {offset}, influence_distance: 200}}
+signal: {{offset: {offset}, influence_distance: 200, go_accel: {go_accel}}}
 leader: {{kind: profile, initial_speed: 10, initial_position: 500}}
 follower: {{speed: {speed}, position: {position}}}
 shield: {shield}
@@ -20,7 +20,7 @@ shield: {shield}
 
 
 def _sim(tmp_path, **kw):
-    args = dict(offset=0, speed=10, position=-100, shield="true") | kw
+    args = dict(offset=0, speed=10, position=-100, shield="true", go_accel=0) | kw
     return Simulator(expand_cases(load_scenario(write_scenario(tmp_path, SIGNAL.format(**args)))))
 
 
@@ -49,9 +49,13 @@ def test_amber_rules(tmp_path):
     # amber, 3 s left, v = 10: SSD = 15 + 25 = 40 m
     stop = _sim(tmp_path, offset=16, position=-50)   # X = 10 > 0: stop
     assert stop.state.margin[0] == pytest.approx(10.0) and stop.state.virtual[0]
-    # d_tl = 35: X = -5 <= 0; reach at 2 m/s^2 in 3 s = 30 + 9 = 39 m >= 35: go
-    go = _sim(tmp_path, offset=16, position=-35)
+    # d_tl = 28: X = -12 <= 0; at its current speed it covers 30 m >= 28 before red: go
+    go = _sim(tmp_path, offset=16, position=-28)
     assert not go.state.virtual[0]
+    # d_tl = 35: X = -5 <= 0 but cruising covers only 30 m: stop (the default go_accel = 0) ...
+    assert _sim(tmp_path, offset=16, position=-35).state.virtual[0]
+    # ... while at a_max it would cover 30 + 9 = 39 m >= 35: go (go_accel: null)
+    assert not _sim(tmp_path, offset=16, position=-35, go_accel="null").state.virtual[0]
     # amber with 1 s left at d_tl 30: X < 0 but reach 11 m < 30 and braking 12.5 m fits: stop
     late = _sim(tmp_path, offset=18, position=-30)
     assert late.state.margin[0] < 0 and late.state.virtual[0]
