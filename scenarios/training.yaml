@@ -1,11 +1,8 @@
 name: training
 description: >
-  Training leaders from recorded pairs: each episode draws one pair of the train split of the shipped
-  (SIMULATED, see data/README.md) dataset, replays its leader and starts the FV as the human did.
-dt: 0.04
-duration: 120
-leader:
-  kind: recorded
-  dataset: data/pairs/sumo_signalised_approach
-  split: train
-  length: 4.6
+  The paper's training mix (section 6.1): each episode draws one case at random from the recorded
+  pairs' train split (96 pairs of the shipped, SIMULATED dataset) and 200 OU leaders through the
+  signal.
+include:
+  - pairs_train.yaml
+  - ou_training.yaml

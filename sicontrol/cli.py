@@ -74,8 +74,9 @@ def scenarios_list() -> None:
         table.add_column(col)
     for path in sorted(SCENARIO_DIR.glob("*.yaml")):
         s = load_scenario(path)
-        table.add_row(path.name, s.name, str(len(expand_cases(s))), f"{s.duration:g}", s.leader.kind,
-                      "dataset" if s.uses_dataset else "yes" if s.signal else "no")
+        table.add_row(path.name, s.name, str(len(expand_cases(s))),
+                      f"{s.duration:g}" if s.duration else "mix", s.leader.kind if s.leader else "mix",
+                      "dataset" if s.uses_dataset else "yes" if s.signal else "mix" if s.include else "no")
     console.print(table)
 
 

@@ -185,10 +185,12 @@ class Scenario(StrictModel):
     name: str
     description: str = ""
     dt: PositiveFloat = Field(0.04, description="physics step (s)")
-    duration: PositiveFloat = Field(description="episode length (s)")
+    duration: PositiveFloat | None = Field(None, description="episode length (s); required unless include")
+    include: list[str] | None = Field(None, description="a mix: the union of these scenarios' cases")
+    repeat: int = Field(1, ge=1, description="repeat the grid's cases (fresh draws and leader seeds)")
     vehicle: VehicleLimits = Field(default_factory=VehicleLimits)
     signal: SignalConfig | None = None
-    leader: Leader
+    leader: Leader | None = None
     follower: FollowerInit | None = Field(None, description="required unless the leader is a dataset")
     shield: bool = Field(True, description="the kinematic safety shield")
     end_position: float | None = Field(None, description="the episode ends when the FV passes x (m)")
@@ -201,6 +203,15 @@ class Scenario(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        if self.include is not None:
+            given = [f for f in ("leader", "follower", "signal", "duration") if getattr(self, f)]
+            if given or self.grid:
+                raise ValueError(f"a scenario with 'include' takes its cases from the included files; "
+                                 f"remove {', '.join(given + (['grid'] if self.grid else []))}")
+            return self
+        for name in ("leader", "duration"):
+            if getattr(self, name) is None:
+                raise ValueError(f"{name}: required field is missing (unless 'include' gives cases)")
         if self.duration < self.dt:
             raise ValueError(f"duration ({self.duration}) must be at least one step dt ({self.dt})")
         from_data = isinstance(self.leader, RecordedLeader) and self.leader.dataset is not None
@@ -229,7 +240,7 @@ class Scenario(StrictModel):
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.duration / self.dt))
+        return int(round((self.duration or 0.0) / self.dt))
 
 
 @dataclass
@@ -309,6 +320,8 @@ def expand_cases(scenario: Scenario) -> list[Case]:
     """The Cartesian product of the grid's lists, with uniform draws made per case (seeded)."""
     file = scenario.source
     root = read_yaml(file)[1] if file is not None else None
+    if scenario.include is not None:
+        return _expand_include(scenario, file, root)
     lists = {k: v for k, v in scenario.grid.items() if isinstance(v, list)}
     draws = {k: v for k, v in scenario.grid.items() if isinstance(v, UniformDraw)}
     for path in scenario.grid:
@@ -319,7 +332,7 @@ def expand_cases(scenario: Scenario) -> list[Case]:
                              line=node_line(root, ["grid", path])) from None
     base = scenario.model_dump(by_alias=True, exclude={"grid"})
     rng = np.random.default_rng(scenario.seed)
-    combos = list(itertools.product(*lists.values())) if lists else [()]
+    combos = (list(itertools.product(*lists.values())) if lists else [()]) * scenario.repeat
     seeds = np.random.SeedSequence(scenario.seed).generate_state(len(combos))
     cases = []
     for index, combo in enumerate(combos):
@@ -341,6 +354,28 @@ def expand_cases(scenario: Scenario) -> list[Case]:
     if scenario.uses_dataset:
         cases = _expand_pairs(cases, file, root)
     return cases
+
+
+def _expand_include(scenario: Scenario, file: Path | None, root) -> list[Case]:
+    """The union of the included scenarios' cases, re-indexed, tagged with their scenario."""
+    out: list[Case] = []
+    for i, name in enumerate(scenario.include):
+        candidate = scenario.base_dir / name
+        try:
+            sub = load_scenario(candidate if candidate.exists() else name)
+        except InputError as exc:
+            if exc.file is None or "no such scenario" in exc.message:
+                raise InputError(exc.message, file=file, field=f"include.{i}",
+                                 line=node_line(root, ["include", i])) from None
+            raise
+        for case in expand_cases(sub):
+            if case.scenario.dt != scenario.dt:
+                raise InputError(f"included scenario '{name}' has dt {case.scenario.dt}, this one "
+                                 f"{scenario.dt}: a mix must share dt", file=file,
+                                 field=f"include.{i}", line=node_line(root, ["include", i]))
+            out.append(Case(index=len(out), values={"scenario": sub.name, **case.values},
+                            scenario=case.scenario, seed=case.seed, extra=case.extra))
+    return out
 
 
 def _expand_pairs(cases: list[Case], file: Path | None, root) -> list[Case]:
