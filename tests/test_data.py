@@ -224,7 +224,10 @@ def test_shipped_dataset_split_and_scenarios():
     test_cases = expand_cases(load_scenario("pairs_test"))
     assert sorted(c.values["pair_id"] for c in test_cases) == \
         sorted(table[table["split"] == "test"]["pair_id"])
-    assert len(expand_cases(load_scenario("training"))) == 96
+    assert len(expand_cases(load_scenario("pairs_train"))) == 96
+    mix = expand_cases(load_scenario("training"))
+    assert len(mix) == 96 + 200 and [c.index for c in mix] == list(range(296))
+    assert {c.values["scenario"] for c in mix} == {"pairs_train", "ou_training"}
 
 
 def test_human_replays_the_recorded_follower():
