@@ -7,6 +7,7 @@ expected; the CLI turns that into exit code 2 without a traceback.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -104,8 +105,14 @@ def validation_to_input_error(exc: ValidationError, file: str | Path | None,
     errors = exc.errors()
     err = errors[0]
     loc = _clean_loc(list(err["loc"]), data)
+    message = _describe(err)
+    # A model validator names its field by starting its message with "field.path: ".
+    named = re.match(r"^Value error, ([A-Za-z_][\w.]*): (.*)$", err["msg"], re.S)
+    if named:
+        loc = loc + named.group(1).split(".")
+        message = named.group(2)
     more = f" (and {len(errors) - 1} more error(s))" if len(errors) > 1 else ""
-    return InputError(_describe(err) + more, file=file, field=format_loc(loc) or None,
+    return InputError(message + more, file=file, field=format_loc(loc) or None,
                       line=node_line(root, loc) if root is not None else None)
 
 
