@@ -199,6 +199,52 @@ def data_import_csv(
     _report_dataset(table, out_dir)
 
 
+# -- train ---------------------------------------------------------------------------------
+@app.command("train")
+def train_cmd(
+    algo: Annotated[Optional[str], typer.Option("--algo", help="ddpg, sac or td3 (uses algos/ALGO.yaml)")] = None,
+    scenario: Annotated[Optional[str], typer.Option("--scenario", "-s", help="overrides the config's")] = None,
+    rewards: RewardsOpt = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="algorithm config YAML")] = None,
+    timesteps: Annotated[Optional[int], typer.Option(help="decisions to train for")] = None,
+    episodes: Annotated[Optional[int], typer.Option(help="episodes to train for")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="random seed")] = None,
+    n_envs: Annotated[Optional[int], typer.Option("--n-envs", help="parallel environments")] = None,
+    name: Annotated[Optional[str], typer.Option(help="run directory name under runs/")] = None,
+    resume: Annotated[Optional[Path], typer.Option(help="continue this run directory")] = None,
+) -> None:
+    """Train a DDPG, SAC or TD3 agent; the run directory is never overwritten."""
+    from sicontrol.runs import new_run_dir
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.run import default_run_name, resume as resume_run, train
+
+    if resume is not None:
+        ok = resume_run(resume)
+        run_dir = resume
+    else:
+        if (algo is None) == (config is None):
+            raise InputError("give --algo (a shipped config) or --config FILE", field="--algo")
+        if timesteps is not None and episodes is not None:
+            raise InputError("give --timesteps or --episodes, not both", field="--timesteps")
+        cfg = load_algo_config(config if config is not None else algo)
+        updates = {k: v for k, v in {"scenario": scenario, "rewards": str(rewards) if rewards else None,
+                                      "seed": seed, "n_envs": n_envs,
+                                      "total_timesteps": timesteps}.items() if v is not None}
+        if episodes is not None:
+            updates["total_timesteps"] = max(cfg.total_timesteps, 10**9)
+        cfg = cfg.model_validate({**cfg.model_dump(), **updates})
+        from sicontrol.scenario import load_scenario
+        from sicontrol.rewards import resolve_rewards
+        resolve_rewards(cfg.rewards, load_scenario(cfg.scenario))  # bad input fails before the run
+        run_dir = new_run_dir(RUNS_DIR / name if name else None, RUNS_DIR, default_run_name(cfg))
+        ok = train(cfg, run_dir, max_episodes=episodes)
+    if ok:
+        console.print(f"finished: {run_dir}/model.zip")
+    else:
+        console.print(f"interrupted: checkpoint saved; continue with sictl train --resume {run_dir}")
+        raise typer.Exit(130)
+
+
 # -- eval ------------------------------------------------------------------------------------
 @app.command("eval")
 def eval_cmd(
@@ -209,8 +255,10 @@ def eval_cmd(
     plot: Annotated[bool, typer.Option("--plot", help="write a figure per case (first few)")] = False,
     plot_cases: Annotated[int, typer.Option(help="how many cases --plot draws")] = 6,
     rewards: RewardsOpt = None,
+    model: Annotated[Optional[Path], typer.Option("--model", help="a training run directory")] = None,
 ) -> None:
-    """Run a controller on every case of a scenario; write trajectories.parquet and summary.csv."""
+    """Run a controller (or a trained model) on every case of a scenario; write trajectories.parquet
+    and summary.csv."""
     from sicontrol.controllers import make_controller
     from sicontrol.evaluation import evaluate
     from sicontrol.rewards import resolve_rewards
@@ -218,7 +266,16 @@ def eval_cmd(
     from sicontrol.scenario import expand_cases, load_scenario
 
     s = load_scenario(scenario)
-    ctrl = make_controller(controller)
+    if model is not None:
+        from sicontrol.training.policy import PolicyController
+        from sicontrol.training.run import load_run_config
+
+        run_config = load_run_config(model)
+        s.observation = run_config.observation  # observe as in training
+        ctrl = PolicyController(model, run_config)
+        controller = ctrl.name
+    else:
+        ctrl = make_controller(controller)
     reward_config = resolve_rewards(rewards, s)
     n_cases = len(expand_cases(s))
     out_dir = new_run_dir(out, RUNS_DIR, f"eval-{s.name}-{controller.split(':')[0]}-{timestamp()}")

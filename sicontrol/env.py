@@ -106,7 +106,7 @@ class SignalisedIntersectionEnv(gym.Env):
         else:
             base = self.cases[int(self.np_random.integers(len(self.cases)))]
         case = copy.copy(base)
-        if self.scenario.leader.kind == "ou":
+        if base.scenario.leader.kind == "ou":
             # A fresh leader each episode, reproducible from the reset seed.
             case.seed = int(self.np_random.integers(2**62))
         return case

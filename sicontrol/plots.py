@@ -124,3 +124,27 @@ def plot_reward_terms(config) -> plt.Figure:
         ax.axis("off")
     fig.tight_layout()
     return fig
+
+
+def plot_training_curves(progress: dict[str, pd.DataFrame], window: int = 50) -> plt.Figure:
+    """Rolling episode return over episodes, one line per run (like the paper's training figure),
+    with the raw returns faint behind."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for i, (name, df) in enumerate(progress.items()):
+        if df.empty:
+            continue
+        colour = f"C{i}"
+        rolling = df["return"].rolling(window, min_periods=1).mean()
+        axes[0].plot(df["episode"], df["return"], color=colour, alpha=0.15, lw=0.8)
+        axes[0].plot(df["episode"], rolling, color=colour, lw=1.6, label=name)
+        lo, hi = rolling.min(), rolling.max()
+        axes[1].plot(df["episode"], (rolling - lo) / (hi - lo) if hi > lo else rolling * 0,
+                     color=colour, label=name)
+    axes[0].set_title(f"episode return (rolling mean of {window})")
+    axes[1].set_title("normalised rolling return (min-max), as in the paper")
+    for ax in axes:
+        ax.set_xlabel("episode")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig

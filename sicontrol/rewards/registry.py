@@ -137,6 +137,8 @@ def parse_rewards(data: dict[str, Any], file: Path | None = None, root=None) -> 
 def load_rewards(path: str | Path | None = None) -> RewardConfig:
     """Read and validate a rewards file (default: the shipped rewards.yaml)."""
     path = Path(path) if path is not None else DEFAULT_REWARDS
+    if not path.exists() and not path.is_absolute() and (DEFAULT_REWARDS.parent / path).exists():
+        path = DEFAULT_REWARDS.parent / path  # a shipped rewards file named from anywhere
     data, root = read_yaml(path)
     if not isinstance(data, dict):
         raise InputError("expected a mapping with 'terms'", file=path, line=1)

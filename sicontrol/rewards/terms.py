@@ -181,3 +181,29 @@ class NoParams(TermParams):
 def collision(tr: Transition, p: NoParams) -> np.ndarray:
     """f = -1 at a collision (gap to the real LV <= 0), else 0; weight 50 gives the paper's -50."""
     return np.where(tr.state.gap <= 0.0, -1.0, 0.0)
+
+
+# -- Terms beyond the paper, for learning (rewards_learning.yaml; see docs/model.md) ---------------
+class DesiredSpeedParams(TermParams):
+    v_des: PositiveFloat = Field(description="desired speed (m/s); paper's table 15")
+    free_gap: PositiveFloat = Field(description="the road counts as free beyond this effective gap (m)")
+
+
+@register_term("desired_speed", DesiredSpeedParams, bounds=(-1.0, 0.0))
+def desired_speed(tr: Transition, p: DesiredSpeedParams) -> np.ndarray:
+    """On a free road (effective gap > free_gap): f = -min(|v - v_des| / v_des, 1); else 0."""
+    s = tr.state
+    return masked(s.eff_gap > p.free_gap,
+                  lambda v: -np.minimum(np.abs(v - p.v_des) / p.v_des, 1.0), s.fv_v)
+
+
+@register_term("red_violation", NoParams, bounds=(-1.0, 0.0))
+def red_violation(tr: Transition, p: NoParams) -> np.ndarray:
+    """f = -1 in the step the FV crosses the stop line on red (a collision with the virtual vehicle)."""
+    return np.where(tr.red_violation, -1.0, 0.0)
+
+
+@register_term("shield", NoParams, bounds=(-1.0, 0.0))
+def shield(tr: Transition, p: NoParams) -> np.ndarray:
+    """f = -1 in a step where the shield overrode the proposal: the policy should be safe itself."""
+    return np.where(tr.shield, -1.0, 0.0)

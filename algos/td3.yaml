@@ -1,0 +1,29 @@
+# TD3: as DDPG where it applies (the paper trains no TD3), with SB3's twin critics, delayed policy
+# updates and target policy smoothing at their defaults.
+algo: td3
+description: >
+  TD3 with the DDPG settings of algos/ddpg.yaml (paper Table 2 where it applies): actor lr 1e-3,
+  critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying Gaussian
+  exploration; tau 0.005, decisions every 0.4 s, learning rewards.
+scenario: training
+rewards: rewards_learning.yaml
+decision_interval: 0.4
+total_timesteps: 150000
+seed: 0
+checkpoint_every: 10000
+reward_scale: 0.1
+observation: {sensor_range: 200, spat: true, previous_acceleration: true}
+hyperparameters:
+  actor_learning_rate: 1.0e-3
+  critic_learning_rate: 1.5e-3
+  gamma: 0.99
+  batch_size: 256
+  tau: 0.005
+  buffer_size: 150000
+  net_arch: [30, 30, 30]
+  learning_starts: 2000
+noise:
+  initial_variance: 3.0
+  decay: 0.0005
+  min_variance: 0.01
+sb3: {policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5}

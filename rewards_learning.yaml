@@ -1,0 +1,39 @@
+# The paper's composite plus three documented terms that make it learnable in minutes
+# (docs/model.md, docs/results.md). The paper-exact composite stays in rewards.yaml.
+description: >
+  Paper terms and weights, plus: desired_speed (drive on at v_des = 15 m/s on a free road; the paper's
+  terms give almost nothing for driving on), red_violation (running the red costs like a collision
+  with the virtual stop-line vehicle), shield (each step the shield has to override the policy costs).
+collision_term: collision
+terms:
+  signal:
+    weight: 1.0
+    params: {s0: 2.0, T: 1.5, sigma: 1.0, reaction_time: 1.5, a_comf: -2.0,
+             influence_distance: 200.0, accel: applied}
+  ttc:
+    weight: 1.5
+    params: {threshold: 4.0, leader: effective}
+  efficiency:
+    weight: 1.5
+    params: {s0: 2.0, T: 1.5, sigma: 1.0, range: 200.0, leader: real}
+  acceleration:
+    weight: 0.3
+    params: {a_min: -4.0, a_max: 2.0, accel: applied}
+  jerk:
+    weight: 2.0
+    params: {a_min: -4.0, a_max: 2.0, accel: applied}
+  speed:
+    weight: 2.0
+    params: {v_limit: 15.0}
+  collision:
+    weight: 50.0
+    params: {}
+  desired_speed:
+    weight: 1.0
+    params: {v_des: 15.0, free_gap: 100.0}
+  red_violation:
+    weight: 50.0
+    params: {}
+  shield:
+    weight: 1.0
+    params: {}

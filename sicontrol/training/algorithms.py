@@ -1,0 +1,86 @@
+"""stable-baselines3 algorithms with the paper's separate actor and critic learning rates, and the
+decaying Gaussian exploration of its DDPG."""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.utils import update_learning_rate
+
+
+class _CriticRate:
+    """Keeps the critic's optimiser at `critic_learning_rate` (SB3 has one rate for all)."""
+
+    critic_learning_rate: float | None = None
+
+    def _update_learning_rate(self, optimizers) -> None:
+        if not isinstance(optimizers, list):
+            optimizers = [optimizers]
+        lr = self.lr_schedule(self._current_progress_remaining)
+        self.logger.record("train/learning_rate", lr)
+        for opt in optimizers:
+            is_critic = opt is self.critic.optimizer
+            if is_critic and self.critic_learning_rate is not None:
+                update_learning_rate(opt, self.critic_learning_rate)
+            elif opt is getattr(self, "ent_coef_optimizer", None) and \
+                    getattr(self, "entropy_learning_rate", None) is not None:
+                update_learning_rate(opt, self.entropy_learning_rate)
+            else:
+                update_learning_rate(opt, lr)
+
+
+class DDPGSeparateRates(_CriticRate, DDPG):
+    def __init__(self, *args, critic_learning_rate: float | None = None, **kwargs):
+        self.critic_learning_rate = critic_learning_rate
+        super().__init__(*args, **kwargs)
+
+
+class TD3SeparateRates(_CriticRate, TD3):
+    def __init__(self, *args, critic_learning_rate: float | None = None, **kwargs):
+        self.critic_learning_rate = critic_learning_rate
+        super().__init__(*args, **kwargs)
+
+
+class SACSeparateRates(_CriticRate, SAC):
+    def __init__(self, *args, critic_learning_rate: float | None = None,
+                 entropy_learning_rate: float | None = None, **kwargs):
+        self.critic_learning_rate = critic_learning_rate
+        self.entropy_learning_rate = entropy_learning_rate
+        super().__init__(*args, **kwargs)
+
+
+_CLASSES = {"ddpg": DDPGSeparateRates, "td3": TD3SeparateRates, "sac": SACSeparateRates}
+
+
+def algorithm_class(name: str):
+    return _CLASSES[name]
+
+
+class DecayingGaussianNoise(ActionNoise):
+    """N(0, var_k) exploration with var_k = max(var_0 (1 - decay)^k, var_min), k counting decisions.
+
+    Variances are in (m/s^2)^2; the noise is divided by `accel_per_unit` (m/s^2 per unit of the
+    normalised action, (a_max - a_min)/2 = 3 for the paper's limits). Episode resets do not restart
+    the decay, and the counter is saved with the model, so a resumed run continues it.
+    """
+
+    def __init__(self, initial_variance: float, decay: float, min_variance: float,
+                 accel_per_unit: float, n_envs: int = 1, seed: int = 0):
+        self.initial_variance, self.decay, self.min_variance = initial_variance, decay, min_variance
+        self.accel_per_unit, self.n_envs = accel_per_unit, n_envs
+        self.k = 0
+        self.rng = np.random.default_rng(seed)
+        super().__init__()
+
+    @property
+    def variance(self) -> float:
+        return max(self.initial_variance * (1.0 - self.decay) ** self.k, self.min_variance)
+
+    def __call__(self) -> np.ndarray:
+        sd = np.sqrt(self.variance) / self.accel_per_unit
+        self.k += 1
+        return self.rng.normal(0.0, sd, size=(self.n_envs, 1)).astype(np.float32)
+
+    def reset(self) -> None:
+        pass

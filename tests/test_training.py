@@ -1,0 +1,182 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sicontrol.controllers import make_controller
+from sicontrol.env import SignalisedIntersectionEnv, observe
+from sicontrol.metrics import summarize
+from sicontrol.rollout import rollout
+from sicontrol.scenario import expand_cases, load_scenario
+from sicontrol.training.config import load_algo_config
+from sicontrol.training.policy import PolicyController
+from sicontrol.training.run import load_run_config
+
+from conftest import ROOT
+
+SMALL = """algo: {algo}
+scenario: signal_matrix
+rewards: rewards_learning.yaml
+decision_interval: 0.4
+total_timesteps: {steps}
+seed: 3
+checkpoint_every: 100
+reward_scale: 0.1
+observation: {{spat: true, previous_acceleration: true}}
+hyperparameters:
+  actor_learning_rate: 1.0e-3
+  critic_learning_rate: 1.5e-3
+  gamma: 0.99
+  batch_size: 32
+  tau: 0.005
+  buffer_size: 5000
+  net_arch: [16, 16]
+  learning_starts: 50
+{extra}
+"""
+EXTRA = {"ddpg": "noise: {initial_variance: 3.0, decay: 0.0005}",
+         "td3": "noise: {initial_variance: 3.0, decay: 0.0005}",
+         "sac": "entropy: {initial_log_alpha: -2.0, target_entropy: -2.0, learning_rate: 1.0e-3}"}
+
+
+def small_config(tmp_path, algo="ddpg", steps=300, extra=None):
+    p = tmp_path / f"{algo}.yaml"
+    p.write_text(SMALL.format(algo=algo, steps=steps, extra=EXTRA[algo] if extra is None else extra))
+    return p
+
+
+def train(cli, tmp_path, config, name, *more):
+    return cli("train", "--config", str(config), "--name", name, *more, cwd=tmp_path)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "sac", "td3"])
+def test_smoke_training_writes_a_loadable_run(cli, tmp_path, algo):
+    r = train(cli, tmp_path, small_config(tmp_path, algo), "run")
+    assert r.returncode == 0, r.stderr
+    run = tmp_path / "runs" / "run"
+    for f in ("config.yaml", "model.zip", "progress.csv", "training_curve.png",
+              "checkpoints/model.zip", "checkpoints/replay_buffer.pkl"):
+        assert (run / f).exists(), f
+    assert any((run / "tb").iterdir())
+    progress = pd.read_csv(run / "progress.csv")
+    assert len(progress) >= 1 and {"return", "length", "sum_efficiency", "collision",
+                                   "red_violation", "shield_steps"} <= set(progress.columns)
+    config = load_run_config(run)
+    assert config.algo == algo and config.seed == 3
+    # The trained policy drives the batched simulator through the controller interface
+    cases = expand_cases(load_scenario("hard_brake"))
+    sm = summarize(rollout(cases, PolicyController(run, config)).trajectories, cases)
+    assert sm.loc[0, "steps"] > 0
+
+
+def test_policy_batch_equals_env_loop(cli, tmp_path):
+    r = train(cli, tmp_path, small_config(tmp_path), "run")
+    assert r.returncode == 0, r.stderr
+    run = tmp_path / "runs" / "run"
+    config = load_run_config(run)
+    policy = PolicyController(run, config)
+    scenario = load_scenario("signal_matrix")
+    scenario.observation = config.observation
+    cases = expand_cases(scenario)[:5]
+    batch = summarize(rollout(cases, policy).trajectories, cases)
+    # The same cases one by one through the gymnasium env and model.predict
+    for i, case in enumerate(cases):
+        env = SignalisedIntersectionEnv(scenario, decision_interval=config.decision_interval)
+        obs, _ = env.reset(options={"case": case.index})
+        env.sim = type(env.sim)([case])  # the case's own leader seed, as in the batch
+        obs = observe(env.sim, True, True)[0]
+        steps, done = 0, False
+        while not done:
+            action, _ = policy.model.predict(obs, deterministic=True)
+            obs, _, term, trunc, _ = env.step(action)
+            done = term or trunc
+        assert env.sim.k == batch.loc[i, "steps"]
+
+
+def test_resume_continues_the_step_counter(cli, tmp_path):
+    config = small_config(tmp_path, steps=400)
+    assert train(cli, tmp_path, config, "run").returncode == 0
+    run = tmp_path / "runs" / "run"
+    state = json.loads((run / "checkpoints" / "state.json").read_text())
+    assert state["num_timesteps"] == 400
+    # Raise the target and resume: the counter goes on from 400, the buffer is kept
+    import yaml
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    cfg["algorithm"]["total_timesteps"] = 800
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    r = cli("train", "--resume", str(run), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    state = json.loads((run / "checkpoints" / "state.json").read_text())
+    assert state["num_timesteps"] == 800
+    progress = pd.read_csv(run / "progress.csv")
+    episodes = progress["episode"].tolist()
+    assert episodes == list(range(1, len(episodes) + 1)) and progress["timesteps"].max() > 400
+
+
+def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
+    config = small_config(tmp_path, steps=200000)
+    env = {**os.environ}
+    proc = subprocess.Popen([sys.executable, "-m", "sicontrol.cli", "train", "--config", str(config),
+                             "--name", "run"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    run = tmp_path / "runs" / "run"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run / "checkpoints" / "state.json").exists():
+        time.sleep(0.5)
+    time.sleep(2)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "--resume" in out
+    state = json.loads((run / "checkpoints" / "state.json").read_text())
+    assert 0 < state["num_timesteps"] < 200000
+    config = load_run_config(run)
+    PolicyController(run, config)          # the checkpoint loads
+    assert not (run / "model.zip").exists()
+
+
+def test_same_seed_same_results(cli, tmp_path):
+    config = small_config(tmp_path, steps=300)
+    for name in ("a", "b"):
+        assert train(cli, tmp_path, config, name).returncode == 0
+    a = (tmp_path / "runs" / "a" / "progress.csv").read_text()
+    b = (tmp_path / "runs" / "b" / "progress.csv").read_text()
+    assert a == b and len(a.splitlines()) > 1
+    cases = expand_cases(load_scenario("hard_brake"))
+    sums = []
+    for name in ("a", "b"):
+        run = tmp_path / "runs" / name
+        sums.append(summarize(rollout(cases, PolicyController(run, load_run_config(run))).trajectories,
+                              cases))
+    pd.testing.assert_frame_equal(sums[0], sums[1])
+
+
+@pytest.mark.parametrize("extra, field", [
+    (EXTRA["ddpg"] + "\nsb3: {warp_speed: 9}", "sb3.warp_speed"),
+    (EXTRA["ddpg"] + "\ncolour: red", "colour"),
+    ("entropy: {initial_log_alpha: -2.0, target_entropy: -2.0, learning_rate: 1.0e-3}", "entropy"),
+])
+def test_bad_config_exits_2(cli, tmp_path, extra, field):
+    r = train(cli, tmp_path, small_config(tmp_path, extra=extra), "run")
+    assert r.returncode == 2 and field in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "runs" / "run").exists()
+
+
+def test_shipped_configs_hold_the_papers_hyperparameters():
+    ddpg = load_algo_config("ddpg")
+    h = ddpg.hyperparameters
+    assert (h.actor_learning_rate, h.critic_learning_rate, h.gamma, h.batch_size, h.buffer_size,
+            h.net_arch) == (1e-3, 1.5e-3, 0.99, 256, 150000, [30, 30, 30])
+    assert (ddpg.noise.initial_variance, ddpg.noise.decay) == (3.0, 0.0005)
+    sac = load_algo_config("sac")
+    assert (sac.hyperparameters.actor_learning_rate, sac.hyperparameters.critic_learning_rate,
+            sac.hyperparameters.buffer_size) == (1e-3, 2e-3, 300000)
+    assert sac.entropy.target_entropy == -2 and sac.entropy.initial_log_alpha == -2
+    for name in ("ddpg", "sac", "td3"):
+        assert (ROOT / "algos" / f"{name}.yaml").exists()
