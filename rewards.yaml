@@ -20,7 +20,7 @@ terms:
     params: {a_min: -4.0, a_max: 2.0, accel: applied}
   jerk:
     weight: 2.0
-    params: {a_min: -4.0, a_max: 2.0, accel: applied}
+    params: {a_min: -4.0, a_max: 2.0, accel: applied, exponent: 0.25}
   speed:
     weight: 2.0
     params: {v_limit: 15.0}

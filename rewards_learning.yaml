@@ -3,7 +3,10 @@
 description: >
   Paper terms and weights, plus: desired_speed (drive on at v_des = 15 m/s on a free road; the paper's
   terms give almost nothing for driving on), red_violation (running the red costs like a collision
-  with the virtual stop-line vehicle), shield (each step the shield has to override the policy costs).
+  with the virtual stop-line vehicle), shield (each step the shield has to override the policy costs)
+  and shield_margin (approaching the shield's zone costs gradually); the jerk term penalises |j|
+  linearly (exponent 1, weight 20) instead of the paper's fourth root, which costs any change almost
+  the same whatever its size and so does not lower the mean |jerk|.
 collision_term: collision
 terms:
   signal:
@@ -20,8 +23,8 @@ terms:
     weight: 0.3
     params: {a_min: -4.0, a_max: 2.0, accel: applied}
   jerk:
-    weight: 2.0
-    params: {a_min: -4.0, a_max: 2.0, accel: applied}
+    weight: 20.0
+    params: {a_min: -4.0, a_max: 2.0, accel: applied, exponent: 1.0}
   speed:
     weight: 2.0
     params: {v_limit: 15.0}
@@ -35,5 +38,8 @@ terms:
     weight: 50.0
     params: {}
   shield:
-    weight: 1.0
+    weight: 5.0
     params: {}
+  shield_margin:
+    weight: 1.0
+    params: {factor: 1.3, reaction_time: 1.5, a_min: -4.0}

@@ -24,6 +24,7 @@ app.add_typer(rewards_app, name="rewards")
 data_app = typer.Typer(no_args_is_help=True, help="Import recordings into leader-follower pairs.")
 app.add_typer(data_app, name="data")
 
+
 # Off a terminal rich assumes 80 columns; summaries are wider than that.
 console = Console(width=None if sys.stdout.isatty() else 160)
 err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
@@ -290,6 +291,121 @@ def eval_cmd(
                   f"{int(sm['red_violation'].sum())} red violation(s), "
                   f"shield active in {sm['shield_steps'].sum() / max(sm['steps'].sum(), 1):.2%} of steps")
     console.print(f"wrote {out_dir}/")
+
+
+# -- sweep ---------------------------------------------------------------------------------
+def build_controllers(models: list[Path] | None, controllers: list[str] | None):
+    """Controllers by spec and trained runs, in the order given; the observation each needs."""
+    from sicontrol.controllers import make_controller
+    from sicontrol.training.policy import PolicyController
+    from sicontrol.training.run import load_run_config
+
+    out = [make_controller(c) for c in controllers or []]
+    for run in models or []:
+        out.append(PolicyController(run, load_run_config(run)))
+    if not out:
+        out = [make_controller("idm")]
+    return out
+
+
+@app.command("sweep")
+def sweep_cmd(
+    scenario: Annotated[str, typer.Argument(help="a scenario with a grid (path or shipped name)")],
+    model: Annotated[Optional[list[Path]], typer.Option("--model", help="a training run (repeatable)")] = None,
+    controller: Annotated[Optional[list[str]], typer.Option("--controller", "-c",
+                                                            help="controller spec (repeatable)")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
+    rewards: RewardsOpt = None,
+) -> None:
+    """Every case of the grid, for each controller and model, side by side."""
+    from sicontrol.evaluation import resolved_config
+    from sicontrol.rewards import resolve_rewards
+    from sicontrol.runs import new_run_dir, timestamp
+    from sicontrol.scenario import load_scenario
+    from sicontrol.sweep import sweep, write_sweep
+
+    s = load_scenario(scenario)
+    ctrls = build_controllers(model, controller)
+    observations = {c.config.observation.model_dump_json() for c in ctrls if hasattr(c, "config")}
+    if len(observations) > 1:
+        raise InputError("the models were trained with different observation settings; sweep "
+                         "them separately", field="--model")
+    if observations:
+        from sicontrol.scenario import ObservationConfig
+        s.observation = ObservationConfig.model_validate_json(observations.pop())
+    reward_config = resolve_rewards(rewards, s)
+    out_dir = new_run_dir(out, RUNS_DIR, f"sweep-{s.name}-{timestamp()}")
+    with err_console.status("sweeping") as status:
+        result = sweep(s, ctrls, reward_config, progress=lambda n: status.update(f"{s.name}: {n}"))
+    write_sweep(result, out_dir, s, resolved_config(s, {"controllers": [c.name for c in ctrls],
+                                                         "rewards": reward_config.to_dict()}))
+    print_table(result.totals, f"{s.name}: totals per controller")
+    console.print(f"wrote {out_dir}/ (summary.csv, totals.csv, trajectories.parquet, matrix.png)")
+
+
+# -- report --------------------------------------------------------------------------------
+@app.command("report")
+def report_cmd(
+    sources: Annotated[Optional[list[Path]], typer.Argument(help="training runs, eval or sweep dirs")] = None,
+    human: Annotated[bool, typer.Option("--human", help="add the recorded human followers")] = False,
+    baseline: Annotated[Optional[list[str]], typer.Option("--baseline", help="controller spec, e.g. idm")] = None,
+    scenario: Annotated[str, typer.Option("--scenario", "-s",
+                                          help="where runs and baselines are evaluated")] = "pairs_test",
+    case: Annotated[Optional[list[int]], typer.Option("--case", help="cases to draw (default 3)")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
+) -> None:
+    """ECDFs, trajectories, a time-space diagram, training curves and the paper's measures."""
+    import yaml
+
+    from sicontrol.controllers import make_controller
+    from sicontrol.report import Source, build_report
+    from sicontrol.rollout import rollout
+    from sicontrol.runs import new_run_dir, timestamp
+    from sicontrol.scenario import expand_cases, load_scenario
+    from sicontrol.training.policy import PolicyController
+    from sicontrol.training.run import load_run_config
+
+    s = load_scenario(scenario)
+    found: list[Source] = []
+
+    def run_on_scenario(ctrl, observation=None) -> pd.DataFrame:
+        sc = load_scenario(scenario)
+        if observation is not None:
+            sc.observation = observation
+        return rollout(expand_cases(sc), ctrl).trajectories
+
+    for src in sources or []:
+        cfg_file = src / "config.yaml"
+        if not cfg_file.exists():
+            raise InputError("not a run, eval or sweep directory (no config.yaml)", file=src)
+        cfg = yaml.safe_load(cfg_file.read_text())
+        if "algorithm" in cfg:
+            run_cfg = load_run_config(src)
+            progress = pd.read_csv(src / "progress.csv") if (src / "progress.csv").exists() else None
+            found.append(Source(f"{run_cfg.algo}:{src.name}",
+                                run_on_scenario(PolicyController(src, run_cfg), run_cfg.observation),
+                                progress))
+        elif (src / "trajectories.parquet").exists():
+            traj = pd.read_parquet(src / "trajectories.parquet")
+            if "controller" in traj:
+                for name, part in traj.groupby("controller", sort=False):
+                    found.append(Source(str(name), part.drop(columns="controller")))
+            else:
+                found.append(Source(str(cfg.get("controller", src.name)), traj))
+        else:
+            raise InputError("no trajectories.parquet and no training config", file=src)
+    for spec in baseline or []:
+        found.append(Source(spec, run_on_scenario(make_controller(spec))))
+    if human:
+        found.append(Source("human", run_on_scenario(make_controller("human"))))
+    if not found:
+        raise InputError("nothing to report: give run/eval directories, --human or --baseline",
+                         field="sources")
+    out_dir = new_run_dir(out, RUNS_DIR, f"report-{s.name}-{timestamp()}")
+    path = build_report(found, out_dir, s.name, case)
+    table = pd.read_csv(out_dir / "measures.csv")
+    print_table(table, f"{s.name}: the paper's measures")
+    console.print(f"wrote {path}")
 
 
 def main() -> None:

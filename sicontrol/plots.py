@@ -148,3 +148,48 @@ def plot_training_curves(progress: dict[str, pd.DataFrame], window: int = 50) ->
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+OUTCOME_COLOURS = {"crossed in green": "#2ca02c", "crossed in amber": "#ffbf00",
+                   "stopped at red": "#1f77b4", "red violation": "#d62728", "collision": "#000000",
+                   "did not cross": "#bbbbbb", "no collision": "#2ca02c"}
+
+
+def plot_outcome_matrix(summary: pd.DataFrame, grid_keys: list[str]) -> plt.Figure:
+    """One panel per controller: the cases laid out by the first two list-valued grid keys (rows:
+    the first, e.g. entry time in the cycle; columns: the second, e.g. initial speed), each cell
+    coloured by its outcome."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    axes_keys = [k for k in grid_keys if k in summary and summary[k].nunique() > 1
+                 and summary.groupby("controller")[k].nunique().max() < len(summary)][:2]
+    controllers = list(dict.fromkeys(summary["controller"]))
+    labels = list(OUTCOME_COLOURS)
+    cmap = ListedColormap([OUTCOME_COLOURS[k] for k in labels])
+    fig, axes = plt.subplots(1, len(controllers), figsize=(4.2 * len(controllers) + 1.5, 5.2),
+                             squeeze=False)
+    for ax, name in zip(axes[0], controllers):
+        df = summary[summary["controller"] == name]
+        rows = sorted(df[axes_keys[0]].unique()) if axes_keys else [0]
+        cols = sorted(df[axes_keys[1]].unique()) if len(axes_keys) > 1 else [0]
+        grid = np.full((len(rows), len(cols)), np.nan)
+        for _, r in df.iterrows():
+            i = rows.index(r[axes_keys[0]]) if axes_keys else 0
+            j = cols.index(r[axes_keys[1]]) if len(axes_keys) > 1 else 0
+            grid[i, j] = labels.index(r["outcome"])
+        ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=len(labels) - 0.5, aspect="auto", origin="upper")
+        ax.set_yticks(range(len(rows)), [f"{v:g}" for v in rows])
+        ax.set_xticks(range(len(cols)), [f"{v:g}" for v in cols])
+        ax.set_ylabel(axes_keys[0] if axes_keys else "")
+        ax.set_xlabel(axes_keys[1] if len(axes_keys) > 1 else "")
+        ax.set_title(name, fontsize=10)
+        ax.set_xticks(np.arange(-0.5, len(cols)), minor=True)
+        ax.set_yticks(np.arange(-0.5, len(rows)), minor=True)
+        ax.grid(which="minor", color="white", lw=1)
+        ax.tick_params(which="minor", length=0)
+    present = [k for k in labels if k in set(summary["outcome"])]
+    fig.legend(handles=[Patch(color=OUTCOME_COLOURS[k], label=k) for k in present],
+               loc="lower center", ncols=len(present), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return fig

@@ -7,9 +7,11 @@ from hypothesis import given, settings, strategies as st
 from sicontrol.config import InputError
 from sicontrol.rewards import TERMS, CompositeReward, load_rewards, parse_rewards
 from sicontrol.rewards.registry import probe_transition
-from sicontrol.rewards.terms import (ComfortParams, EfficiencyParams, NoParams, SignalParams,
-                                     SpeedParams, TTCParams, acceleration, collision, efficiency,
-                                     jerk, signal, speed, ttc)
+from sicontrol.rewards.terms import (ComfortParams, DesiredSpeedParams, EfficiencyParams,
+                                     JerkParams, NoParams, ShieldMarginParams, SignalParams,
+                                     SpeedParams, TTCParams, acceleration, collision, desired_speed,
+                                     efficiency, jerk, red_violation, shield, shield_margin, signal,
+                                     speed, ttc)
 from sicontrol.signal import AMBER, GREEN, RED
 
 TTC = TTCParams(threshold=4.0, leader="real")
@@ -17,6 +19,7 @@ EFF = EfficiencyParams(s0=2.0, T=1.5, sigma=1.0, range=200.0, leader="real")
 SIG = SignalParams(s0=2.0, T=1.5, sigma=1.0, reaction_time=1.5, a_comf=-2.0,
                    influence_distance=200.0, accel="applied")
 COMFORT = ComfortParams(a_min=-4.0, a_max=2.0, accel="applied")
+JERK = JerkParams(a_min=-4.0, a_max=2.0, accel="applied", exponent=0.25)
 
 
 def lognormal_pdf(x, mu, sigma):
@@ -85,10 +88,25 @@ def test_jerk_hand_values():
     # max |j| = 6 / 0.04 = 150 m/s^3; j = 150/16 -> -(1/16)^(1/4) = -0.5
     j = [0.0, 150.0 / 16, -150.0]
     tr = probe_transition(fv_a=[0.0, 150.0 / 16 * 0.04, -4.0], jerk=j)
-    assert jerk(tr, COMFORT).tolist() == pytest.approx([0.0, -0.5, -1.0])
-    proposed = ComfortParams(a_min=-4.0, a_max=2.0, accel="proposed")
+    assert jerk(tr, JERK).tolist() == pytest.approx([0.0, -0.5, -1.0])
+    proposed = JERK.model_copy(update={"accel": "proposed"})
     tr = probe_transition(a_cmd=2.0, a_cmd_prev=-4.0)
     assert jerk(tr, proposed)[0] == pytest.approx(-1.0)
+    linear = JERK.model_copy(update={"exponent": 1.0})
+    assert jerk(probe_transition(jerk=[37.5, -75.0]), linear).tolist() == pytest.approx([-0.25, -0.5])
+
+
+def test_learning_terms():
+    p = DesiredSpeedParams(v_des=15.0, free_gap=100.0)
+    tr = probe_transition(fv_v=[12.0, 12.0, 30.0], eff_gap=[150.0, 50.0, 150.0])
+    assert desired_speed(tr, p).tolist() == pytest.approx([-0.2, 0.0, -1.0])
+    tr = probe_transition(red_violation=[True, False], shield=[False, True])
+    assert red_violation(tr, NoParams()).tolist() == [-1.0, 0.0]
+    assert shield(tr, NoParams()).tolist() == [0.0, -1.0]
+    # v = 10 behind a stopped virtual vehicle: d_safe = 15 + 100/8 = 27.5, x1.3 = 35.75
+    m = ShieldMarginParams(factor=1.3, reaction_time=1.5, a_min=-4.0)
+    tr = probe_transition(fv_v=10.0, eff_v=0.0, eff_gap=[40.0, 35.75 / 2, -1.0])
+    assert shield_margin(tr, m).tolist() == pytest.approx([0.0, -0.5, -1.0])
 
 
 def test_speed_and_collision():
@@ -118,6 +136,7 @@ def test_shipped_rewards_is_the_papers_table():
     assert weights == {"signal": 1, "ttc": 1.5, "efficiency": 1.5, "acceleration": 0.3, "jerk": 2,
                        "speed": 2, "collision": 50}
     params = {spec.name: p for spec, _, p in config.terms}
+    assert params["jerk"].exponent == 0.25
     assert params["ttc"].threshold == 4 and params["efficiency"].s0 == 2 and params["efficiency"].T == 1.5
     assert params["signal"].reaction_time == 1.5 and params["signal"].a_comf == -2
     assert params["jerk"].a_min == -4 and params["jerk"].a_max == 2 and params["speed"].v_limit == 15
@@ -134,7 +153,7 @@ def test_every_term_stays_in_its_documented_range(gap, eff_gap, v, lv_v, a, a_pr
     tr = probe_transition(gap=gap, eff_gap=eff_gap, fv_v=v, lv_v=lv_v, eff_v=lv_v, fv_a=a,
                           jerk=(a - a_prev) / 0.04, a_cmd=a, a_cmd_prev=a_prev, d_tl=d_tl, fv_x=-d_tl,
                           phase=phase, lv_beyond=beyond)
-    for spec, _, params in load_rewards().terms:
+    for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms:
         f = spec.fn(tr, params)
         lo, hi = spec.bounds
         assert np.all(np.isfinite(f)), spec.name

@@ -11,7 +11,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from sicontrol.physics import stopping_sight_distance
+from sicontrol.physics import safe_distance, stopping_sight_distance
 from sicontrol.rewards.registry import TermParams, register_term
 from sicontrol.signal import AMBER, RED
 from sicontrol.simulator import Transition
@@ -143,6 +143,10 @@ class ComfortParams(TermParams):
     accel: AccelChoice = Field(description="penalise the applied or the proposed acceleration")
 
 
+class JerkParams(ComfortParams):
+    exponent: PositiveFloat = Field(description="p in -(|j|/j_max)^p; paper 1/4")
+
+
 @register_term("acceleration", ComfortParams, bounds=(-1.0, 0.0))
 def acceleration(tr: Transition, p: ComfortParams) -> np.ndarray:
     """f = -sqrt(a/a_min) for a <= 0, -sqrt(a/a_max) for a > 0 (asymmetric)."""
@@ -154,12 +158,14 @@ def acceleration(tr: Transition, p: ComfortParams) -> np.ndarray:
     return masked(a != 0, f, a)
 
 
-@register_term("jerk", ComfortParams, bounds=(-1.0, 0.0))
-def jerk(tr: Transition, p: ComfortParams) -> np.ndarray:
-    """f = -(|j| / ((a_max - a_min)/dt))^(1/4), j = (a_t - a_{t-1})/dt."""
+@register_term("jerk", JerkParams, bounds=(-1.0, 0.0))
+def jerk(tr: Transition, p: JerkParams) -> np.ndarray:
+    """f = -(|j| / ((a_max - a_min)/dt))^p, j = (a_t - a_{t-1})/dt; the paper's p is 1/4."""
     scale = tr.dt / (p.a_max - p.a_min)  # 1 / j_max
     j = _jerk(tr, p.accel)
-    return masked(j != 0, lambda j: -np.sqrt(np.sqrt(np.minimum(np.abs(j) * scale, 1.0))), j)
+    if p.exponent == 0.25:  # two square roots are much cheaper than a power
+        return masked(j != 0, lambda j: -np.sqrt(np.sqrt(np.minimum(np.abs(j) * scale, 1.0))), j)
+    return masked(j != 0, lambda j: -(np.minimum(np.abs(j) * scale, 1.0) ** p.exponent), j)
 
 
 class SpeedParams(TermParams):
@@ -207,3 +213,19 @@ def red_violation(tr: Transition, p: NoParams) -> np.ndarray:
 def shield(tr: Transition, p: NoParams) -> np.ndarray:
     """f = -1 in a step where the shield overrode the proposal: the policy should be safe itself."""
     return np.where(tr.shield, -1.0, 0.0)
+
+
+class ShieldMarginParams(TermParams):
+    factor: float = Field(gt=1, description="keep the effective gap above factor x d_safe")
+    reaction_time: NonNegativeFloat = Field(description="T_r of d_safe (s)")
+    a_min: float = Field(lt=0, description="a_min of d_safe (m/s^2)")
+
+
+@register_term("shield_margin", ShieldMarginParams, bounds=(-1.0, 0.0))
+def shield_margin(tr: Transition, p: ShieldMarginParams) -> np.ndarray:
+    """f = -clip(1 - S_eff / (factor d_safe), 0, 1): approaching the shield's zone costs gradually."""
+    s = tr.state
+    d_safe = safe_distance(s.fv_v, s.eff_v, p.reaction_time, p.a_min) * p.factor
+    inside = (d_safe > 0) & (s.eff_gap < d_safe)
+    return masked(inside, lambda gap, d: -np.minimum(1.0 - np.maximum(gap, 0.0) / d, 1.0),
+                  s.eff_gap, d_safe)
