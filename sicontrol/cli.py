@@ -308,20 +308,50 @@ def build_controllers(models: list[Path] | None, controllers: list[str] | None):
     return out
 
 
-@app.command("sweep")
+ALGOS = ("ddpg", "sac", "td3")
+
+
+@app.command("sweep", context_settings={"allow_interspersed_args": True})
 def sweep_cmd(
-    scenario: Annotated[str, typer.Argument(help="a scenario with a grid (path or shipped name)")],
+    targets: Annotated[list[str], typer.Argument(
+        help="a scenario with a grid (path or shipped name), or 'train' for a training grid")],
     model: Annotated[Optional[list[Path]], typer.Option("--model", help="a training run (repeatable)")] = None,
     controller: Annotated[Optional[list[str]], typer.Option("--controller", "-c",
                                                             help="controller spec (repeatable)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
-    rewards: RewardsOpt = None,
+    rewards: Annotated[Optional[list[Path]], typer.Option(
+        "--rewards", help="rewards file; for 'train', each one is a variant (repeatable)")] = None,
+    algo: Annotated[Optional[list[str]], typer.Option("--algo", help="train: ddpg sac td3")] = None,
+    seeds: Annotated[str, typer.Option(help="train: seeds, e.g. 0-4 or 0,2")] = "0",
+    config: Annotated[Optional[list[Path]], typer.Option("--config", help="train: config variants")] = None,
+    scenario: Annotated[Optional[str], typer.Option("--scenario", "-s", help="train: scenario")] = None,
+    timesteps: Annotated[Optional[int], typer.Option(help="train: decisions per run")] = None,
+    backend: Annotated[str, typer.Option(help="train: local or ray")] = "local",
+    workers: Annotated[int, typer.Option(help="train: parallel runs")] = 2,
+    address: Annotated[Optional[str], typer.Option(help="train: Ray cluster address")] = None,
+    name: Annotated[Optional[str], typer.Option(help="train: grid name under runs/")] = None,
 ) -> None:
-    """Every case of the grid, for each controller and model, side by side."""
+    """Sweep a scenario's grid for several controllers and models side by side, or train a grid
+    of algorithms x seeds (x config and rewards variants) and compare them."""
+    if targets[0] == "train":
+        extra = [t for t in targets[1:]]
+        algos = [a for spec in (algo or []) + extra for a in spec.split(",") if a]
+        bad = [a for a in algos if a not in ALGOS]
+        if bad or not algos:
+            raise InputError(f"expected algorithms among {', '.join(ALGOS)}, got {bad or 'none'}",
+                             field="--algo")
+        _train_grid(algos, seeds, config, rewards, scenario, timesteps, backend, workers, address, name)
+        return
+    if len(targets) > 1:
+        raise InputError(f"one scenario at a time (got {targets})", field="SCENARIO")
+    _sweep_scenario(targets[0], model, controller, out, rewards[0] if rewards else None)
+
+
+def _sweep_scenario(scenario, model, controller, out, rewards) -> None:
     from sicontrol.evaluation import resolved_config
     from sicontrol.rewards import resolve_rewards
     from sicontrol.runs import new_run_dir, timestamp
-    from sicontrol.scenario import load_scenario
+    from sicontrol.scenario import ObservationConfig, load_scenario
     from sicontrol.sweep import sweep, write_sweep
 
     s = load_scenario(scenario)
@@ -331,7 +361,6 @@ def sweep_cmd(
         raise InputError("the models were trained with different observation settings; sweep "
                          "them separately", field="--model")
     if observations:
-        from sicontrol.scenario import ObservationConfig
         s.observation = ObservationConfig.model_validate_json(observations.pop())
     reward_config = resolve_rewards(rewards, s)
     out_dir = new_run_dir(out, RUNS_DIR, f"sweep-{s.name}-{timestamp()}")
@@ -341,6 +370,56 @@ def sweep_cmd(
                                                          "rewards": reward_config.to_dict()}))
     print_table(result.totals, f"{s.name}: totals per controller")
     console.print(f"wrote {out_dir}/ (summary.csv, totals.csv, trajectories.parquet, matrix.png)")
+
+
+def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, workers, address,
+                name) -> None:
+    from sicontrol.grid import GridTask, aggregate, parse_seeds, run_grid
+    from sicontrol.runs import timestamp, write_csv, write_yaml
+    from sicontrol.training.config import load_algo_config
+
+    grid_dir = RUNS_DIR / (name or f"grid-{timestamp()}")
+    variants: list[tuple[str, str | None, str | None]] = []
+    for c in configs or [None]:
+        for r in rewards or [None]:
+            label = "-".join(p.stem for p in (c, r) if p is not None) or "default"
+            variants.append((label, str(c) if c else None, str(r) if r else None))
+    tasks = []
+    for a in algos:
+        for label, cfg, rw in variants:
+            if cfg is not None:
+                loaded = load_algo_config(cfg)  # bad input fails before anything runs
+                if loaded.algo != a:
+                    continue
+            else:
+                load_algo_config(a)
+            for seed in parse_seeds(seeds):
+                tasks.append(GridTask(str(grid_dir), a, seed, label, cfg, rw, scenario, timesteps))
+    if not tasks:
+        raise InputError("no run in the grid (do the --config files match the --algo list?)",
+                         field="--config")
+    grid_dir.mkdir(parents=True, exist_ok=True)
+    write_yaml(grid_dir / "grid.yaml", {"tasks": [t.__dict__ for t in tasks], "backend": backend})
+    console.print(f"grid {grid_dir}: {len(tasks)} run(s) on {backend} with {workers} worker(s)")
+
+    def report(r: dict) -> None:
+        tag = f"{r['algo']}-{r['variant']}-seed{r['seed']}"
+        if r["status"] == "failed":
+            err_console.print(f"[red]failed[/red] {tag}: {r.get('error')}")
+        else:
+            console.print(f"{r['status']}: {tag}")
+
+    results = run_grid(tasks, backend, workers, address, on_result=report)
+    agg = aggregate(results)
+    if not agg.empty:
+        write_csv(grid_dir / "aggregate.csv", agg)
+        print_table(agg, f"{grid_dir.name}: mean, 95% bootstrap CI and IQM over seeds",
+                    max_rows=len(agg))
+    failed = [r for r in results if r["status"] == "failed"]
+    console.print(f"{len(results) - len(failed)} of {len(results)} run(s) finished; "
+                  f"results in {grid_dir}/aggregate.csv")
+    if failed:
+        raise typer.Exit(1)
 
 
 # -- report --------------------------------------------------------------------------------

@@ -1,0 +1,221 @@
+"""Training grids: algorithm x seed x variant, each run trained (or resumed) and then evaluated.
+
+Backends: `local` (a process pool on this machine) and `ray` (each run a Ray task, on a local Ray or
+an existing cluster via its address). A grid directory runs/<grid>/ holds one run directory per
+task; a run is finished when its `result.json` exists. Running a grid again skips finished runs,
+resumes runs that have a checkpoint and restarts the others; a failed run is reported with its error
+and does not stop the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sicontrol.config import InputError
+from sicontrol.runs import write_text
+
+EVAL_SCENARIOS = ("hard_brake", "signal_matrix", "pairs_test")
+
+
+@dataclass(frozen=True)
+class GridTask:
+    grid_dir: str
+    algo: str
+    seed: int
+    variant: str = "default"
+    config: str | None = None  # algorithm config path (default: algos/<algo>.yaml)
+    rewards: str | None = None
+    scenario: str | None = None
+    timesteps: int | None = None
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.grid_dir) / f"{self.algo}-{self.variant}-seed{self.seed}"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-4' -> [0, 1, 2, 3, 4]; '0,2,5' -> [0, 2, 5]."""
+    seeds: list[int] = []
+    try:
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            if "-" in part:
+                lo, hi = part.split("-", 1)
+                seeds.extend(range(int(lo), int(hi) + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise InputError(f"'{text}' is not a seed list like 0-4 or 0,1,2", field="--seeds") from None
+    if not seeds:
+        raise InputError("no seeds given", field="--seeds")
+    return seeds
+
+
+def run_metrics(run_dir: Path) -> dict[str, float]:
+    """Evaluate a finished run's policy on the evaluation scenarios; the measures per scenario."""
+    from sicontrol.metrics import summarize
+    from sicontrol.rollout import rollout
+    from sicontrol.scenario import expand_cases, load_scenario
+    from sicontrol.runs import write_csv
+    from sicontrol.training.policy import PolicyController
+    from sicontrol.training.run import load_run_config
+
+    config = load_run_config(run_dir)
+    out: dict[str, float] = {}
+    for name in EVAL_SCENARIOS:
+        s = load_scenario(name)
+        s.observation = config.observation
+        cases = expand_cases(s)
+        sm = summarize(rollout(cases, PolicyController(run_dir, config)).trajectories, cases)
+        write_csv(run_dir / "eval" / f"{name}.csv", sm)
+        out.update(scenario_metrics(name, sm, any(c.scenario.signal for c in cases)))
+    return out
+
+
+def scenario_metrics(name: str, sm: pd.DataFrame, has_signal: bool) -> dict[str, float]:
+    """The numbers a grid compares, from one scenario's summary."""
+    steps = max(int(sm["steps"].sum()), 1)
+    m = {f"{name}/collisions": int(sm["collision"].sum()),
+         f"{name}/red_violations": int(sm["red_violation"].sum()),
+         f"{name}/shield_pct": 100.0 * sm["shield_steps"].sum() / steps,
+         f"{name}/min_gap": float(sm["min_gap"].min()),
+         f"{name}/mean_abs_jerk": float(sm["mean_abs_jerk"].mean())}
+    if has_signal:
+        m[f"{name}/crossed_pct"] = 100.0 * float(sm["crossed_at"].notna().mean())
+    return m
+
+
+def run_task(task: GridTask) -> dict:
+    """Train (or resume) one run and evaluate it; never raises: errors come back in the result."""
+    run_dir = task.run_dir
+    result_file = run_dir / "result.json"
+    try:
+        if result_file.exists():
+            return {**json.loads(result_file.read_text()), "status": "skipped (finished)"}
+        import torch
+
+        from sicontrol.training.config import load_algo_config
+        from sicontrol.training.run import CHECKPOINT, resume, train
+
+        torch.set_num_threads(1)
+        finished = (run_dir / "checkpoints" / "finished").exists()
+        if not finished:
+            if (run_dir / CHECKPOINT).exists():
+                ok = resume(run_dir, show_progress=False)
+            else:
+                if run_dir.exists():
+                    shutil.rmtree(run_dir)  # a start that never reached a checkpoint
+                cfg = load_algo_config(task.config or task.algo)
+                updates = {k: v for k, v in {"seed": task.seed, "rewards": task.rewards,
+                                              "scenario": task.scenario,
+                                              "total_timesteps": task.timesteps}.items()
+                           if v is not None}
+                cfg = cfg.model_validate({**cfg.model_dump(), **updates})
+                run_dir.mkdir(parents=True)
+                ok = train(cfg, run_dir, show_progress=False)
+            if not ok:
+                return {**asdict(task), "status": "interrupted"}
+        metrics = run_metrics(run_dir)
+        result = {**asdict(task), "run_dir": str(run_dir), "status": "finished", **metrics}
+        write_text(result_file, json.dumps(result, indent=1))
+        return result
+    except BaseException as exc:  # noqa: BLE001 - a failed run must not stop the grid
+        return {**asdict(task), "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=5)}
+
+
+def run_grid(tasks: list[GridTask], backend: str = "local", workers: int = 2,
+             address: str | None = None, on_result: Callable[[dict], None] | None = None
+             ) -> list[dict]:
+    """Run every task on the chosen backend; results in task order."""
+    if backend == "local":
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        results: dict[int, dict] = {}
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    results[i] = fut.result()
+                except BaseException as exc:  # noqa: BLE001 - a killed worker process
+                    results[i] = {**asdict(tasks[i]), "status": "failed", "error": repr(exc)}
+                if on_result is not None:
+                    on_result(results[i])
+        return [results[i] for i in range(len(tasks))]
+    if backend == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise InputError("the ray backend needs Ray: pip install 'sicontrol[ray]'",
+                             field="--backend") from None
+        started = False
+        if not ray.is_initialized():
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            started = True
+        try:
+            # A lost worker or node re-runs the task, which resumes from its last checkpoint.
+            remote = ray.remote(num_cpus=1, max_retries=2)(run_task)
+            refs = [remote.remote(t) for t in tasks]
+            results = []
+            for t, ref in zip(tasks, refs):
+                try:
+                    r = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001
+                    r = {**asdict(t), "status": "failed", "error": repr(exc)}
+                if on_result is not None:
+                    on_result(r)
+                results.append(r)
+            return results
+        finally:
+            if started:
+                ray.shutdown()
+    raise InputError(f"unknown backend '{backend}'; expected local or ray", field="--backend")
+
+
+def bootstrap_ci(values: np.ndarray, confidence: float = 0.95, resamples: int = 5000,
+                 seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean over seeds."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2:
+        return float(values.mean()), float(values.mean())
+    rng = np.random.default_rng(seed)
+    means = rng.choice(values, size=(resamples, len(values)), replace=True).mean(axis=1)
+    alpha = (1 - confidence) / 2
+    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean (rliable): the mean of the middle 50 % of the values."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
+
+
+def aggregate(results: list[dict]) -> pd.DataFrame:
+    """Per algorithm-variant and metric: mean, 95 % bootstrap CI over seeds, IQM, seeds."""
+    done = pd.DataFrame([r for r in results if r.get("status") in ("finished", "skipped (finished)")])
+    if done.empty:
+        return pd.DataFrame()
+    metrics = [c for c in done.columns if "/" in c]
+    rows = []
+    for (algo, variant), g in done.groupby(["algo", "variant"], sort=False):
+        for m in metrics:
+            v = g[m].dropna().to_numpy(dtype=float)
+            if not len(v):
+                continue
+            lo, hi = bootstrap_ci(v)
+            rows.append({"algo": algo, "variant": variant, "metric": m, "mean": v.mean(),
+                         "ci_low": lo, "ci_high": hi, "iqm": iqm(v), "seeds": len(v)})
+    return pd.DataFrame(rows)
