@@ -42,6 +42,18 @@ def accel_to_action(a: np.ndarray, a_min: np.ndarray | float, a_max: np.ndarray 
     return np.clip(np.where(a < 0, a / np.abs(a_min), a / a_max), -1.0, 1.0)
 
 
+def decide(u: np.ndarray, a_prev: np.ndarray, a_min, a_max, max_change: float | None) -> np.ndarray:
+    """The acceleration a policy's normalised action asks for (m/s^2).
+
+    Without `max_change` the action is the acceleration (`action_to_accel`); with it, the action is
+    the change from the last applied acceleration, u * max_change, clipped to the limits.
+    """
+    if max_change is None:
+        return action_to_accel(u, a_min, a_max)
+    u = np.minimum(np.maximum(np.asarray(u, dtype=float), -1.0), 1.0)
+    return np.minimum(np.maximum(a_prev + u * max_change, a_min), a_max)
+
+
 def observation_size(scenario: Scenario) -> int:
     o = scenario.observation
     return 7 + int(o.spat) + int(o.previous_acceleration)
@@ -79,9 +91,12 @@ class SignalisedIntersectionEnv(gym.Env):
 
     def __init__(self, scenario: str | Scenario | None = None,
                  rewards: str | Path | RewardConfig | RewardFn | None = None,
-                 decision_interval: float | None = None):
+                 decision_interval: float | None = None, max_change: float | None = None):
         """`rewards`: a rewards file, a RewardConfig, or any callable Transition -> {'reward': ...};
-        by default the scenario's own rewards file, else the shipped rewards.yaml."""
+        by default the scenario's own rewards file, else the shipped rewards.yaml.
+        `decision_interval` (s): the action is held for that long (physics stays at dt).
+        `max_change` (m/s^2): the action is the change of acceleration per decision (see `decide`)."""
+        self.max_change = max_change
         self.scenario = scenario if isinstance(scenario, Scenario) else \
             load_scenario(scenario or DEFAULT_SCENARIO)
         self.cases = expand_cases(self.scenario)
@@ -123,7 +138,8 @@ class SignalisedIntersectionEnv(gym.Env):
 
     def step(self, action):
         sim = self.sim
-        accel = action_to_accel(np.reshape(action, 1), sim.c.a_min, sim.c.a_max)
+        accel = decide(np.reshape(action, 1), sim.state.fv_a, sim.c.a_min, sim.c.a_max,
+                       self.max_change)
         terms: dict[str, float] = {}
         shield = red = False
         for _ in range(self.action_repeat):

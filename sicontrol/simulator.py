@@ -48,7 +48,7 @@ class Snapshot:
     ssd: np.ndarray  # stopping sight distance (m)
     margin: np.ndarray  # X = d_tl - SSD (m)
     virtual: np.ndarray  # bool: the virtual stop-line vehicle is in force
-    eff_gap: np.ndarray  # gap to the effective leader (nearer of LV and virtual vehicle) (m)
+    eff_gap: np.ndarray  # gap to the effective leader (the more constraining of LV and virtual) (m)
     eff_v: np.ndarray
     eff_a: np.ndarray
     lv_beyond: np.ndarray  # bool: the LV is past the stop line
@@ -176,7 +176,11 @@ class Simulator:
         amber_stop = (margin > 0) | (reach_distance(v, to_red, c.go_accel, c.v_limit) < d_tl)
         amber_stop &= braking_distance(v, c.a_min) <= d_tl
         virtual = upstream & ((phase == RED) | ((phase == AMBER) & amber_stop))
-        use_virtual = virtual & (d_tl < gap)
+        # The effective leader is whichever of the two leaves the smaller margin over the safe
+        # distance: an LV running the amber ahead must not hide the stop line behind it.
+        margin_lv = gap - safe_distance(v, lv_v, c.reaction_time, c.a_min)
+        margin_line = d_tl - safe_distance(v, 0.0, c.reaction_time, c.a_min)
+        use_virtual = virtual & (margin_line < margin_lv)
         eff_gap = np.where(use_virtual, d_tl, gap)
         eff_v = np.where(use_virtual, 0.0, lv_v)
         eff_a = np.where(use_virtual, 0.0, lv_a)

@@ -79,3 +79,16 @@ def test_reward_through_the_registry_with_terms_in_info():
     env0 = SignalisedIntersectionEnv("hard_brake", rewards=lambda tr: {"reward": np.zeros(1)})
     env0.reset(seed=0)
     assert env0.step(np.array([0.5], dtype=np.float32))[1] == 0.0
+
+
+def test_change_actions():
+    from sicontrol.env import decide
+    # u = 0.5 of 1 m/s^2 per decision from -1: -0.5; clipped at the limits
+    assert decide(np.array([0.5, 1.0, -1.0]), np.array([-1.0, 1.5, -3.5]), -4.0, 2.0, 1.0).tolist() \
+        == [-0.5, 2.0, -4.0]
+    assert decide(np.array([0.5]), np.array([-3.0]), -4.0, 2.0, None).tolist() == [1.0]
+    env = SignalisedIntersectionEnv("hard_brake", decision_interval=0.4, max_change=1.0)
+    env.reset(seed=0)
+    for expected in (0.5, 1.0, 1.5):
+        _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
+        assert info["accel"] == pytest.approx(expected)

@@ -75,8 +75,13 @@ def test_smoke_training_writes_a_loadable_run(cli, tmp_path, algo):
     assert sm.loc[0, "steps"] > 0
 
 
-def test_policy_batch_equals_env_loop(cli, tmp_path):
-    r = train(cli, tmp_path, small_config(tmp_path), "run")
+@pytest.mark.parametrize("change", [False, True])
+def test_policy_batch_equals_env_loop(cli, tmp_path, change):
+    """The batched sweep path and a case-by-case loop through the env and model.predict agree."""
+    config_file = small_config(tmp_path)
+    if change:
+        config_file.write_text(config_file.read_text() + "max_change: 1.0\n")
+    r = train(cli, tmp_path, config_file, "run")
     assert r.returncode == 0, r.stderr
     run = tmp_path / "runs" / "run"
     config = load_run_config(run)
@@ -87,16 +92,20 @@ def test_policy_batch_equals_env_loop(cli, tmp_path):
     batch = summarize(rollout(cases, policy).trajectories, cases)
     # The same cases one by one through the gymnasium env and model.predict
     for i, case in enumerate(cases):
-        env = SignalisedIntersectionEnv(scenario, decision_interval=config.decision_interval)
+        env = SignalisedIntersectionEnv(scenario, decision_interval=config.decision_interval,
+                                        max_change=config.max_change)
         obs, _ = env.reset(options={"case": case.index})
         env.sim = type(env.sim)([case])  # the case's own leader seed, as in the batch
         obs = observe(env.sim, True, True)[0]
-        steps, done = 0, False
+        done, min_gap = False, env.sim.state.gap[0]
         while not done:
             action, _ = policy.model.predict(obs, deterministic=True)
-            obs, _, term, trunc, _ = env.step(action)
+            obs, _, term, trunc, info = env.step(action)
+            min_gap = min(min_gap, info["gap"])
             done = term or trunc
-        assert env.sim.k == batch.loc[i, "steps"]
+        assert min_gap == pytest.approx(batch.loc[i, "min_gap"], rel=1e-3)
+        # Float round-off between a batched and a single forward may move the last step by one
+        assert abs(env.sim.k - batch.loc[i, "steps"]) <= 1
 
 
 def test_resume_continues_the_step_counter(cli, tmp_path):

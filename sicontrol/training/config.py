@@ -56,6 +56,8 @@ class AlgoConfig(StrictModel):
     checkpoint_every: PositiveInt = Field(10000, description="decisions between checkpoints")
     n_envs: PositiveInt = 1
     reward_scale: PositiveFloat = Field(1.0, description="the learner sees reward x this")
+    max_change: PositiveFloat | None = Field(
+        None, description="act on the change of acceleration per decision (m/s^2), not on it")
     observation: ObservationConfig = Field(default_factory=ObservationConfig)
     hyperparameters: Hyperparameters
     noise: NoiseSchedule | None = None

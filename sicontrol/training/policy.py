@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from sicontrol.config import InputError
-from sicontrol.env import action_to_accel, observe
+from sicontrol.env import decide, observe
 from sicontrol.simulator import Simulator, Snapshot
 from sicontrol.training.algorithms import algorithm_class
 from sicontrol.training.config import AlgoConfig
@@ -56,7 +56,8 @@ class PolicyController:
         if self.action is None or self.k % self.repeat == 0:
             o = self.config.observation
             obs = observe(self.sim, o.spat, o.previous_acceleration)
-            self.action = action_to_accel(self.actions(obs), self.sim.c.a_min, self.sim.c.a_max)
+            self.action = decide(self.actions(obs), state.fv_a, self.sim.c.a_min, self.sim.c.a_max,
+                                 self.config.max_change)
             self.calls += 1
         self.k += 1
         return self.action

@@ -54,7 +54,8 @@ def make_env(config: AlgoConfig, rank: int = 0) -> Callable[[], gym.Env]:
         scenario.observation = config.observation
         rewards = resolve_rewards(config.rewards, scenario)
         env = SignalisedIntersectionEnv(scenario, rewards=rewards,
-                                        decision_interval=config.decision_interval)
+                                        decision_interval=config.decision_interval,
+                                        max_change=config.max_change)
         env.reset(seed=config.seed + 1000 * rank)
         return RewardScale(env, config.reward_scale)
     return build
