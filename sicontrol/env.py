@@ -153,7 +153,10 @@ class SignalisedIntersectionEnv(gym.Env):
         s = tr.state
         collision = bool(tr.collision[0])
         ended = bool(tr.done[0])
-        terminated = collision or (ended and s.fv_x[0] >= sim.c.end_position[0])
+        # Only a collision ends the task. Reaching the end of the simulated road, like the time limit,
+        # only cuts the episode: the road goes on, so a learner must not see the exit as a terminal
+        # state, or with per-step penalties it learns to rush there (it did, at 27 m/s).
+        terminated = collision
         truncated = ended and not terminated
         info = {"gap": float(s.gap[0]), "ttc": float(s.ttc[0]), "accel": float(s.fv_a[0]),
                 "accel_cmd": float(tr.a_cmd[0]), "jerk": float(tr.jerk[0]), "shield": shield,
