@@ -4,7 +4,8 @@ description: >
   Paper terms and weights, plus: desired_speed (drive on at v_des = 15 m/s on a free road; the paper's
   terms give almost nothing for driving on), red_violation (running the red costs like a collision
   with the virtual stop-line vehicle), shield (each step the shield has to override the policy costs)
-  and shield_margin (approaching the shield's zone costs gradually); the jerk term penalises |j|
+  and shield_margin (approaching the shield's zone costs gradually); the speed-limit weight is 20
+  (paper 2: agents raced a green at 21 m/s and then ran the red); the jerk term penalises |j|
   linearly (exponent 1, weight 20) instead of the paper's fourth root, which costs any change almost
   the same whatever its size and so does not lower the mean |jerk|.
 collision_term: collision
@@ -26,7 +27,7 @@ terms:
     weight: 20.0
     params: {a_min: -4.0, a_max: 2.0, accel: applied, exponent: 1.0}
   speed:
-    weight: 2.0
+    weight: 20.0
     params: {v_limit: 15.0}
   collision:
     weight: 50.0
