@@ -5,7 +5,7 @@ description: >
   Paper SAC (actor lr 1e-3, critic lr 2e-3, gamma 0.99, automatic temperature with target entropy -2,
   initial temperature read as ln(alpha) = -2, temperature lr 1e-3, buffer 300 000) with 2 hidden layers
   of 64 and batch 256 (paper: 5 of 128, batch 512, about 77 decisions/s here, too slow for 15
-  minutes), tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards.
+  minutes), tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards, acting on the change of acceleration.
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
@@ -13,6 +13,9 @@ total_timesteps: 90000
 seed: 0
 checkpoint_every: 10000
 reward_scale: 0.1
+# Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
+# acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).
+max_change: 1.0
 observation: {sensor_range: 200, spat: true, previous_acceleration: true}
 hyperparameters:
   actor_learning_rate: 1.0e-3

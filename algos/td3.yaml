@@ -4,7 +4,7 @@ algo: td3
 description: >
   TD3 with the DDPG settings of algos/ddpg.yaml (paper Table 2 where it applies): actor lr 1e-3,
   critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying Gaussian
-  exploration; tau 0.005, decisions every 0.4 s, learning rewards.
+  exploration; tau 0.005, decisions every 0.4 s, learning rewards, change-of-acceleration actions.
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
@@ -12,6 +12,9 @@ total_timesteps: 150000
 seed: 0
 checkpoint_every: 10000
 reward_scale: 0.1
+# Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
+# acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).
+max_change: 1.0
 observation: {sensor_range: 200, spat: true, previous_acceleration: true}
 hyperparameters:
   actor_learning_rate: 1.0e-3

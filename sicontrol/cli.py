@@ -410,11 +410,15 @@ def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, wo
             console.print(f"{r['status']}: {tag}")
 
     results = run_grid(tasks, backend, workers, address, on_result=report)
-    agg = aggregate(results)
+    from sicontrol.grid import reference_rows
+    agg = aggregate(results + reference_rows())
     if not agg.empty:
+        from sicontrol.grid import wide_table
         write_csv(grid_dir / "aggregate.csv", agg)
-        print_table(agg, f"{grid_dir.name}: mean, 95% bootstrap CI and IQM over seeds",
-                    max_rows=len(agg))
+        wide = wide_table(agg)
+        write_csv(grid_dir / "aggregate_wide.csv", wide)
+        print_table(wide, f"{grid_dir.name}: mean [95% bootstrap CI] and IQM over seeds",
+                    max_rows=len(wide))
     failed = [r for r in results if r["status"] == "failed"]
     console.print(f"{len(results) - len(failed)} of {len(results)} run(s) finished; "
                   f"results in {grid_dir}/aggregate.csv")

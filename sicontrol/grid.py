@@ -203,6 +203,25 @@ def iqm(values: np.ndarray) -> float:
     return float(trim_mean(np.asarray(values, dtype=float), 0.25))
 
 
+def reference_rows() -> list[dict]:
+    """IDM on every evaluation scenario and the recorded human followers on the recorded pairs,
+    measured like the runs (deterministic: one 'seed' each)."""
+    from sicontrol.controllers import make_controller
+    from sicontrol.metrics import summarize
+    from sicontrol.rollout import rollout
+    from sicontrol.scenario import expand_cases, load_scenario
+
+    rows = []
+    for name, scenarios in (("idm", EVAL_SCENARIOS), ("human", ("pairs_test",))):
+        metrics: dict[str, float] = {}
+        for sc in scenarios:
+            cases = expand_cases(load_scenario(sc))
+            sm = summarize(rollout(cases, make_controller(name)).trajectories, cases)
+            metrics.update(scenario_metrics(sc, sm, any(c.scenario.signal for c in cases)))
+        rows.append({"algo": name, "variant": "reference", "seed": 0, "status": "finished", **metrics})
+    return rows
+
+
 def aggregate(results: list[dict]) -> pd.DataFrame:
     """Per algorithm-variant and metric: mean, 95 % bootstrap CI over seeds, IQM, seeds."""
     done = pd.DataFrame([r for r in results if r.get("status") in ("finished", "skipped (finished)")])
@@ -219,3 +238,18 @@ def aggregate(results: list[dict]) -> pd.DataFrame:
             rows.append({"algo": algo, "variant": variant, "metric": m, "mean": v.mean(),
                          "ci_low": lo, "ci_high": hi, "iqm": iqm(v), "seeds": len(v)})
     return pd.DataFrame(rows)
+
+
+def wide_table(agg: pd.DataFrame) -> pd.DataFrame:
+    """Metrics as rows, algorithm-variants as columns, cells 'mean [95% CI] IQM' (n seeds)."""
+    if agg.empty:
+        return agg
+
+    def cell(r) -> str:
+        if r["seeds"] == 1:
+            return f"{r['mean']:.3g}"
+        return f"{r['mean']:.3g} [{r['ci_low']:.3g}, {r['ci_high']:.3g}] iqm {r['iqm']:.3g} (n={r['seeds']})"
+
+    agg = agg.assign(column=agg["algo"] + np.where(agg["variant"].isin(["default", "reference"]), "",
+                                                   "-" + agg["variant"]), cell=agg.apply(cell, axis=1))
+    return agg.pivot(index="metric", columns="column", values="cell").reset_index()
