@@ -8,7 +8,7 @@ description: >
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
-total_timesteps: 150000
+total_timesteps: 20000
 seed: 0
 checkpoint_every: 10000
 reward_scale: 0.1

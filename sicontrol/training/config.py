@@ -95,7 +95,18 @@ def load_algo_config(name: str | Path) -> AlgoConfig:
 
     path = resolve_algo_path(name)
     config = load_model(path, AlgoConfig)
-    allowed = set(inspect.signature(algorithm_class(config.algo).__init__).parameters) - _OWN - {"self"}
+    cls = algorithm_class(config.algo)
+    # Our subclasses take *args/**kwargs on to stable-baselines3: the first explicit signature
+    # up the MRO (DDPG's, TD3's or SAC's) is what may be passed through.
+    params: set[str] = set()
+    for klass in cls.__mro__:
+        if "__init__" in vars(klass):
+            names = set(inspect.signature(klass.__init__).parameters)
+            params |= names
+            if "policy" in names:
+                break
+    allowed = params - _OWN - {"self", "args", "kwargs", "critic_learning_rate",
+                               "entropy_learning_rate"}
     _, root = read_yaml(path)
     for key in config.sb3:
         if key not in allowed:
