@@ -65,7 +65,8 @@ def test_grid_killed_midway_and_rerun_completes(tmp_path):
         progress = pd.read_csv(grid / run / "progress.csv")
         assert progress["episode"].tolist() == list(range(1, len(progress) + 1))
     agg = pd.read_csv(grid / "aggregate.csv")
-    assert set(agg["seeds"]) == {3}
+    assert set(agg[agg["algo"] == "ddpg"]["seeds"]) == {3}
+    assert {"idm", "human"} <= set(agg["algo"])       # the references beside the runs
 
 
 def test_ray_backend_runs_a_two_run_grid(tmp_path, monkeypatch):

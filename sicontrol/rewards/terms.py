@@ -65,7 +65,7 @@ def headway_efficiency(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigm
 def _efficiency_of_positive(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigma: float
                             ) -> np.ndarray:
     """`headway_efficiency` for gaps known to be > 0."""
-    u = np.log(gap / (s0 + v * T))
+    u = np.log(gap) - np.log(s0 + v * T)  # not log(gap / S*): that ratio can underflow to 0
     return np.exp(u * u * (-0.5 / sigma**2))
 
 
