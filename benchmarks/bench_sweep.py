@@ -42,7 +42,8 @@ def main() -> None:
     steps = []
     for case in cases:
         env = SignalisedIntersectionEnv(scenario, rewards=lambda tr: {"reward": np.zeros(1)},
-                                        decision_interval=config.decision_interval)
+                                        decision_interval=config.decision_interval,
+                                        max_change=config.max_change)
         env.reset(options={"case": case.index})
         env.sim = Simulator([case])
         from sicontrol.env import observe
