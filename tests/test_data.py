@@ -150,7 +150,6 @@ def test_malformed_lines_exit_2_or_are_skipped(tmp_path, cli, kind, words):
     assert not (tmp_path / "o").exists()
     with pytest.raises(InputError):
         list(read_pneuma(p))
-    skipped = []
     from sicontrol.data.pneuma import BadRows
     bad = BadRows()
     tracks = list(read_pneuma(p, skip_bad_rows=True, bad=bad))

@@ -5,11 +5,9 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pandas as pd
 import pytest
 
-from sicontrol.controllers import make_controller
 from sicontrol.env import SignalisedIntersectionEnv, observe
 from sicontrol.metrics import summarize
 from sicontrol.rollout import rollout
@@ -18,7 +16,6 @@ from sicontrol.training.config import load_algo_config
 from sicontrol.training.policy import PolicyController
 from sicontrol.training.run import load_run_config
 
-from conftest import ROOT
 
 SMALL = """algo: {algo}
 scenario: signal_matrix
