@@ -178,9 +178,9 @@ class Simulator:
         virtual = upstream & ((phase == RED) | ((phase == AMBER) & amber_stop))
         # The effective leader is whichever of the two leaves the smaller margin over the safe
         # distance: an LV running the amber ahead must not hide the stop line behind it.
-        margin_lv = gap - safe_distance(v, lv_v, c.reaction_time, c.a_min)
-        margin_line = d_tl - safe_distance(v, 0.0, c.reaction_time, c.a_min)
-        use_virtual = virtual & (margin_line < margin_lv)
+        slack_lv = gap - safe_distance(v, lv_v, c.reaction_time, c.a_min)
+        slack_line = d_tl - safe_distance(v, 0.0, c.reaction_time, c.a_min)
+        use_virtual = virtual & (slack_line < slack_lv)
         eff_gap = np.where(use_virtual, d_tl, gap)
         eff_v = np.where(use_virtual, 0.0, lv_v)
         eff_a = np.where(use_virtual, 0.0, lv_a)
