@@ -27,6 +27,9 @@ from sicontrol.runs import provenance, write_csv, write_parquet, write_yaml
 from sicontrol.signal import PHASE_LABELS, PlanArrays
 
 
+STORED_DECIMALS = 4
+
+
 @dataclass
 class RoadTrack:
     """One vehicle's samples on the corridor (arrays of equal length, time increasing)."""
@@ -192,6 +195,11 @@ def build_dataset(tracks: list[RoadTrack], corridor: Corridor, out_dir: Path,
     data = pd.concat(parts, ignore_index=True)
     for col in data.columns:
         if data[col].dtype == np.float64 and col != "t":
+            if not col.endswith("_raw"):
+                # Smoothed values are stored to 0.1 mm (/s, /s^2, /s^3), far below the drone noise
+                # and fine enough for the replayed human's jerk (unchanged); full float32
+                # mantissas do not compress (the shipped set: 9.9 MB -> 7.2 MB).
+                data[col] = data[col].round(STORED_DECIMALS)
             data[col] = data[col].astype(np.float32)
     out_dir.mkdir(parents=True, exist_ok=True)
     # Datasets are written once and shipped: spend the time on the strongest compression.

@@ -1,5 +1,5 @@
 name: sumo_signalised_approach
-created: '2026-12-13T10:02:07'
+created: '2026-12-13T11:48:21'
 sources:
 - ../shared/data/sumo_signalised_approach/pneuma_format_noisy.csv.gz
 corridor:
@@ -39,6 +39,7 @@ corridor:
       duration: 26.0
     offset: 33.0
     influence_distance: 350.0
+    go_accel: 0.0
   exit_distance: 50.0
   min_pair_duration: 20.0
   sample_interval: 0.04
@@ -57,7 +58,7 @@ corridor_file: data/corridors/sumo_signalised_approach.yaml
 bad_rows_skipped: 0
 bad_rows: []
 provenance:
-  created: '2026-12-13T10:02:07'
+  created: '2026-12-13T11:48:21'
   command:
   - .venv/bin/sictl
   - data
@@ -67,7 +68,7 @@ provenance:
   - data/corridors/sumo_signalised_approach.yaml
   - --out
   - data/pairs/sumo_signalised_approach
-  git_commit: 2db8d53395a402f4681dfe53c0470c738721d80f+dirty
+  git_commit: 69f900f5326fcf597694f7e84a888b2ff282a0ce+dirty
   versions:
     python: 3.11.7
     platform: Linux-6.18.44-fc-v1607-x86_64-with-glibc2.36
