@@ -70,31 +70,31 @@ def plot_reward_terms(config) -> plt.Figure:
     if "efficiency" in terms:
         def eff(spec, p):
             gap = np.linspace(0.2, 80, 400)
-            return [(f"v = {v:g} m/s", gap, spec.fn(probe_transition(gap=gap, eff_gap=gap, fv_v=v), p))
+            return [(f"v = {v:g} m/s", gap, spec.values(probe_transition(gap=gap, eff_gap=gap, fv_v=v), p))
                     for v in (0, 5, 10, 15)], "gap S (m)"
         panels.append(("efficiency", eff))
     if "acceleration" in terms:
         def acc(spec, p):
             a = np.linspace(p.a_min, p.a_max, 400)
-            return [("", a, spec.fn(probe_transition(fv_a=a, a_cmd=a), p))], "acceleration (m/s²)"
+            return [("", a, spec.values(probe_transition(fv_a=a, a_cmd=a), p))], "acceleration (m/s²)"
         panels.append(("acceleration", acc))
     if "jerk" in terms:
         def jerk(spec, p):
             j = np.linspace(-(p.a_max - p.a_min) / 0.04, (p.a_max - p.a_min) / 0.04, 801)
             a = np.clip(j * 0.04, p.a_min, p.a_max)
             tr = probe_transition(fv_a=a, jerk=a / 0.04, a_cmd=a, a_cmd_prev=0.0)
-            return [("", a / 0.04, spec.fn(tr, p))], "jerk (m/s³)"
+            return [("", a / 0.04, spec.values(tr, p))], "jerk (m/s³)"
         panels.append(("jerk", jerk))
     if "ttc" in terms:
         def ttc(spec, p):
             t = np.linspace(0.01, 2 * p.threshold, 400)
             tr = probe_transition(gap=10 * t, eff_gap=10 * t, fv_v=15.0, lv_v=5.0, eff_v=5.0)
-            return [("", t, spec.fn(tr, p))], "TTC (s)"
+            return [("", t, spec.values(tr, p))], "TTC (s)"
         panels.append(("ttc", ttc))
     if "speed" in terms:
         def spd(spec, p):
             v = np.linspace(0, 2 * p.v_limit, 400)
-            return [("", v, spec.fn(probe_transition(fv_v=v), p))], "speed (m/s)"
+            return [("", v, spec.values(probe_transition(fv_v=v), p))], "speed (m/s)"
         panels.append(("speed", spd))
     if "signal" in terms:
         def sig(spec, p):
@@ -103,7 +103,7 @@ def plot_reward_terms(config) -> plt.Figure:
             for v in (8.0, 12.0, 15.0):
                 tr = probe_transition(fv_x=-d, d_tl=d, fv_v=v, fv_a=-1.0, a_cmd=-1.0,
                                       phase=AMBER, lv_beyond=True)
-                out.append((f"amber, braking, v = {v:g}", d, spec.fn(tr, p)))
+                out.append((f"amber, braking, v = {v:g}", d, spec.values(tr, p)))
             return out, "distance to stop line d_tl (m)"
         panels.append(("signal", sig))
     cols = 3

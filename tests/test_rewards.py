@@ -7,11 +7,8 @@ from hypothesis import given, settings, strategies as st
 from sicontrol.config import InputError
 from sicontrol.rewards import TERMS, CompositeReward, load_rewards, parse_rewards
 from sicontrol.rewards.registry import probe_transition
-from sicontrol.rewards.terms import (ComfortParams, DesiredSpeedParams, EfficiencyParams,
-                                     JerkParams, NoParams, ShieldMarginParams, SignalParams,
-                                     SpeedParams, TTCParams, acceleration, collision, desired_speed,
-                                     efficiency, jerk, red_violation, shield, shield_margin, signal,
-                                     speed, ttc)
+from sicontrol.rewards.terms import ComfortParams, DesiredSpeedParams, EfficiencyParams, JerkParams
+from sicontrol.rewards.terms import NoParams, ShieldMarginParams, SignalParams, SpeedParams, TTCParams
 from sicontrol.signal import AMBER, GREEN, RED
 
 TTC = TTCParams(threshold=4.0, leader="real")
@@ -20,6 +17,13 @@ SIG = SignalParams(s0=2.0, T=1.5, sigma=1.0, reaction_time=1.5, a_comf=-2.0,
                    influence_distance=200.0, accel="applied")
 COMFORT = ComfortParams(a_min=-4.0, a_max=2.0, accel="applied")
 JERK = JerkParams(a_min=-4.0, a_max=2.0, accel="applied", exponent=0.25)
+
+
+# Each term as an (N,) array per case (a term may return a scalar, its value for every case).
+(acceleration, collision, desired_speed, efficiency, jerk, red_violation, shield, shield_margin,
+ signal, speed, ttc) = (TERMS[name].values for name in (
+    "acceleration", "collision", "desired_speed", "efficiency", "jerk", "red_violation", "shield",
+    "shield_margin", "signal", "speed", "ttc"))
 
 
 def lognormal_pdf(x, mu, sigma):
@@ -210,3 +214,49 @@ def test_zero_weight_switches_a_term_off():
     data = {"terms": {"ttc": {"weight": 0, "params": {"threshold": 4, "leader": "real"}},
                       "collision": {"weight": 50, "params": {}}}}
     assert [s.name for s, _, _ in parse_rewards(data).terms] == ["collision"]
+
+
+state = st.fixed_dictionaries({
+    "gap": finite, "eff_gap": finite, "fv_v": nonneg, "lv_v": nonneg, "fv_a": st.floats(-4, 2),
+    "a_prev": st.floats(-4, 2), "d_tl": finite, "phase": st.sampled_from([0, 1, 2, 3]),
+    "lv_beyond": st.booleans()})
+
+
+def _probe(states: list[dict]) -> object:
+    col = {k: np.array([s[k] for s in states]) for k in states[0]}
+    a_prev = col.pop("a_prev")
+    return probe_transition(**col, eff_v=col["lv_v"], a_cmd=col["fv_a"], a_cmd_prev=a_prev,
+                            jerk=(col["fv_a"] - a_prev) / 0.04, fv_x=-col["d_tl"])
+
+
+@settings(max_examples=150, deadline=None)
+@given(states=st.lists(state, min_size=1, max_size=40))
+def test_a_batch_gives_each_case_what_it_gets_alone(states):
+    # Terms take shortcuts by how many cases a condition holds for (none, few, most, all); each
+    # case's value must not depend on the others in its batch.
+    batch = _probe(states)
+    for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms:
+        together = spec.values(batch, params)
+        alone = [spec.values(_probe([s]), params)[0] for s in states]
+        assert together.shape == (len(states),)
+        np.testing.assert_allclose(together, alone, rtol=1e-12, atol=0, err_msg=spec.name)
+
+
+def test_a_term_that_applies_nowhere_is_a_scalar_zero_and_the_composite_expands_it():
+    tr = probe_transition(fv_v=[10.0, 12.0], gap=300.0, eff_gap=300.0)   # no LV in range, no signal
+    assert TERMS["speed"].fn(tr, SpeedParams(v_limit=15.0)) == 0.0
+    out = CompositeReward(load_rewards())(tr)
+    assert all(out[k].shape == (2,) for k in out)
+    assert out["r_speed"].tolist() == [0.0, 0.0] and out["r_efficiency"].tolist() == [0.0, 0.0]
+    # Only the acceleration term is nonzero: a = 0 -> 0 too, so the whole reward is 0.
+    assert out["reward"].tolist() == [0.0, 0.0]
+
+
+def test_composite_zeroes_cases_that_no_longer_run():
+    tr = probe_transition(active=[True, False, True], gap=[10.0, 10.0, -1.0], fv_v=12.0, lv_v=10.0,
+                          fv_a=1.0)
+    out = CompositeReward(load_rewards())(tr)
+    f_acc = -math.sqrt(1.0 / 2.0)
+    assert out["r_acceleration"].tolist() == pytest.approx([0.3 * f_acc, 0.0, 0.0])
+    assert out["r_collision"].tolist() == [0.0, 0.0, -50.0]
+    assert out["reward"][1] == 0.0 and out["reward"][2] == -50.0

@@ -1,6 +1,7 @@
 """The reward registry: terms registered by name, and the composite built from a rewards file.
 
-A term is a pure function `f(tr: Transition, p: Params) -> (N,) array` registered with
+A term is a pure function `f(tr: Transition, p: Params) -> (N,) array` (or a scalar, the same
+for every case) registered with
 `@register_term(name, Params, bounds=(lo, hi))`; rewards.yaml names it, with a weight and every
 parameter of `Params`. Extra terms can live in the user's own module, listed under `imports:`.
 """
@@ -37,6 +38,11 @@ class TermSpec:
     params: type[TermParams]
     bounds: tuple[float, float]
     doc: str
+
+    def values(self, tr: Transition, params: TermParams) -> np.ndarray:
+        """The term's f for every case of `tr`, as an (N,) array (a scalar result broadcast)."""
+        value = self.fn(tr, params)
+        return np.full(tr.active.shape, float(value)) if np.ndim(value) == 0 else value
 
 
 TERMS: dict[str, TermSpec] = {}
@@ -149,7 +155,8 @@ class CompositeReward:
     """The weighted sum of the terms while the gap to the LV is > 0, else the collision term alone.
 
     Called on a batch `Transition`, returns `r_<term>` (the weighted contribution w_i f_i, zero for
-    the other terms at a collision) and `reward` (their sum), each (N,).
+    the other terms at a collision and for cases no longer running) and `reward` (their sum), each
+    (N,). A term may return a scalar, its value for every case (0.0 where it applies to none).
     """
 
     def __init__(self, config: RewardConfig):
@@ -160,17 +167,34 @@ class CompositeReward:
         return [spec.name for spec, _, _ in self.config.terms]
 
     def __call__(self, tr: Transition) -> dict[str, np.ndarray]:
+        n = tr.active.size
         running = tr.active & (tr.state.gap > 0.0)
-        all_running = bool(running.all())
+        # Cases whose contribution is forced to 0: finished ones, and at a collision all terms but
+        # the collision term. Index lists, as most steps zero few or none.
+        idle_running = None if running.all() else np.flatnonzero(~running)
+        idle_active = None if tr.active.all() else np.flatnonzero(~tr.active)
         out: dict[str, np.ndarray] = {}
-        total = np.zeros(len(running))
+        parts: list[np.ndarray] = []
         for spec, weight, params in self.config.terms:
-            value = spec.fn(tr, params) * weight
-            if not all_running:  # the common case needs no masking
-                keep = tr.active if spec.name == self.config.collision_term else running
-                value = np.where(keep, value, 0.0)
+            value = spec.fn(tr, params)
+            if np.ndim(value) == 0:
+                if value == 0:  # the common "applies nowhere": nothing to weight or add
+                    out["r_" + spec.name] = np.zeros(n)
+                    continue
+                value = np.full(n, float(value) * weight)
+            else:
+                value = value * weight  # a new array, so zeroing in place is safe
+            idle = idle_active if spec.name == self.config.collision_term else idle_running
+            if idle is not None:
+                value[idle] = 0.0
             out["r_" + spec.name] = value
-            total += value
+            parts.append(value)
+        if len(parts) >= 2:
+            total = parts[0] + parts[1]
+            for value in parts[2:]:
+                total += value
+        else:
+            total = parts[0].copy() if parts else np.zeros(n)
         out["reward"] = total
         return out
 

@@ -13,7 +13,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from sicontrol.physics import safe_distance, stopping_sight_distance
 from sicontrol.rewards.registry import TermParams, register_term
-from sicontrol.signal import AMBER, RED
+from sicontrol.signal import AMBER
 from sicontrol.simulator import Transition
 
 LeaderChoice = Literal["real", "effective"]
@@ -35,38 +35,46 @@ def _jerk(tr: Transition, which: AccelChoice) -> np.ndarray:
     return tr.jerk if which == "applied" else (tr.a_cmd - tr.a_cmd_prev) / tr.dt
 
 
-def masked(mask: np.ndarray, fn, *arrays: np.ndarray) -> np.ndarray:
-    """fn(*arrays) where `mask`, 0 elsewhere, computing fn only on the masked elements.
+def masked(mask: np.ndarray, fn, *arrays: np.ndarray) -> np.ndarray | float:
+    """fn(*arrays) where `mask`, 0 elsewhere; 0.0 (a scalar) where `mask` is nowhere true.
 
-    Most terms are zero for most cases at any step (no LV near, no amber, no speeding), so
-    evaluating them on the few cases that matter keeps the reward cheap at large N.
+    Most terms are zero for most cases at any step (no LV near, no amber, no speeding). A sparse
+    mask evaluates fn on the masked elements only; a dense one evaluates it everywhere and keeps
+    the masked part, so fn must tolerate any input outside the mask (its warnings are silenced).
     """
-    if mask.all():
+    n = mask.size
+    count = np.count_nonzero(mask)
+    if count == 0:
+        return 0.0
+    if count == n:
         return fn(*arrays)
-    out = np.zeros(len(mask))
+    if 2 * count > n:  # gathering most elements costs more than computing them all
+        with np.errstate(all="ignore"):
+            return np.where(mask, fn(*arrays), 0.0)
     idx = np.flatnonzero(mask)
-    if len(idx):
-        out[idx] = fn(*(a[idx] for a in arrays))
+    out = np.zeros(n)
+    out[idx] = fn(*(a[idx] for a in arrays))
     return out
+
+
+def flag(mask: np.ndarray) -> np.ndarray | float:
+    """-1 where `mask`, else 0 (the scalar 0.0 where it is nowhere true)."""
+    return np.where(mask, -1.0, 0.0) if mask.any() else 0.0
 
 
 def headway_efficiency(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigma: float
                        ) -> np.ndarray:
-    """Normalised log-normal pdf of the gap, peaked at S* = s0 + v T: f = pdf(S) / pdf(S*) in (0, 1].
+    """Normalised log-normal pdf of the gap, peaked at S* = s0 + v T: f = pdf(S)/pdf(S*) in [0, 1].
 
     With mu = ln S* + sigma^2 (mode at S*), pdf(S)/pdf(S*) = (S*/S) exp(-((ln S - mu)^2 - sigma^4)
-    / (2 sigma^2)), which simplifies exactly to exp(-(ln(S/S*))^2 / (2 sigma^2)). f = 0 for S <= 0.
+    / (2 sigma^2)), which simplifies exactly to exp(-(ln(S/S*))^2 / (2 sigma^2)). For S <= 0 the
+    ratio is taken as 0, whose log is -inf, so f = 0 exactly (as for a ratio that underflows).
     """
-    positive = gap > 0
-    return np.where(positive, _efficiency_of_positive(np.where(positive, gap, 1.0), v, s0, T, sigma),
-                    0.0)
-
-
-def _efficiency_of_positive(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigma: float
-                            ) -> np.ndarray:
-    """`headway_efficiency` for gaps known to be > 0."""
-    u = np.log(gap) - np.log(s0 + v * T)  # not log(gap / S*): that ratio can underflow to 0
-    return np.exp(u * u * (-0.5 / sigma**2))
+    ratio = gap / (s0 + v * T)
+    np.maximum(ratio, 0.0, out=ratio)
+    with np.errstate(divide="ignore"):
+        u = np.log(ratio, out=ratio)
+    return np.exp(np.square(u, out=u) * (-0.5 / sigma**2))
 
 
 class TTCParams(TermParams):
@@ -75,7 +83,7 @@ class TTCParams(TermParams):
 
 
 @register_term("ttc", TTCParams, bounds=(-1.0, 0.0))
-def ttc(tr: Transition, p: TTCParams) -> np.ndarray:
+def ttc(tr: Transition, p: TTCParams) -> np.ndarray | float:
     """f = (TTC/TTC_thr)^2 - 1 for 0 <= TTC < TTC_thr, else 0; TTC = S/(v_FV - v_L) when closing."""
     gap, v_lead = _leader(tr, p.leader)
     # TTC < thr  <=>  gap < thr (v_FV - v_L) while closing; TTC/thr = max(gap, 0) / (thr closing).
@@ -97,11 +105,11 @@ class EfficiencyParams(TermParams):
 
 
 @register_term("efficiency", EfficiencyParams, bounds=(0.0, 1.0))
-def efficiency(tr: Transition, p: EfficiencyParams) -> np.ndarray:
+def efficiency(tr: Transition, p: EfficiencyParams) -> np.ndarray | float:
     """Distance-headway efficiency: pdf(S)/pdf(S*) of a log-normal with mode S* = s0 + v T."""
     gap, _ = _leader(tr, p.leader)
-    return masked((gap > 0) & (gap <= p.range),
-                  lambda gap, v: _efficiency_of_positive(gap, v, p.s0, p.T, p.sigma), gap, tr.state.fv_v)
+    return masked(gap <= p.range,
+                  lambda gap, v: headway_efficiency(gap, v, p.s0, p.T, p.sigma), gap, tr.state.fv_v)
 
 
 class SignalParams(TermParams):
@@ -115,25 +123,27 @@ class SignalParams(TermParams):
 
 
 @register_term("signal", SignalParams, bounds=(-1.0, 1.0))
-def signal(tr: Transition, p: SignalParams) -> np.ndarray:
+def signal(tr: Transition, p: SignalParams) -> np.ndarray | float:
     """Amber, X <= 0, a < 0, LV past the line: (d_tl/SSD)^2 - 1; amber X > 0 or red: f_Eff(d_tl); else 0."""
     s = tr.state
-    # Only cases upstream (d_tl > 0) and near the line need arithmetic; red ones only f_Eff.
-    zone = (s.fv_x < 0) & (s.d_tl <= p.influence_distance)
-    red = zone & (s.phase == RED)
-    amber = zone & (s.phase == AMBER)
-    out = masked(red, lambda d, v: _efficiency_of_positive(d, v, p.s0, p.T, p.sigma), s.d_tl, s.fv_v)
-
-    def amber_value(d_tl, v, a, lv_beyond):
-        ssd = stopping_sight_distance(v, p.reaction_time, p.a_comf)
-        stop = d_tl > ssd
-        go = ~stop & (a < 0) & lv_beyond
-        # Where `go` applies, 0 < d_tl <= SSD, so the ratio is in (0, 1].
-        ratio = d_tl / np.where(go, ssd, 1.0)
-        return np.where(stop, _efficiency_of_positive(d_tl, v, p.s0, p.T, p.sigma),
-                        np.where(go, ratio * ratio - 1.0, 0.0))
+    # Only amber or red (the two highest signal codes) upstream of the line within the influence
+    # distance needs arithmetic; d_tl is NaN without a signal, so those compare False.
+    zone = np.flatnonzero((s.phase >= AMBER) & (s.d_tl > 0) & (s.d_tl <= p.influence_distance))
+    if zone.size == 0:
+        return 0.0
+    d_tl, v = s.d_tl[zone], s.fv_v[zone]
+    f = headway_efficiency(d_tl, v, p.s0, p.T, p.sigma)  # red, and amber with X > 0
+    amber = s.phase[zone] == AMBER
     if amber.any():
-        out = out + masked(amber, amber_value, s.d_tl, s.fv_v, _accel(tr, p.accel), s.lv_beyond)
+        ssd = stopping_sight_distance(v, p.reaction_time, p.a_comf)
+        late = amber & (d_tl <= ssd)  # amber with X <= 0
+        if late.any():
+            go = late & (_accel(tr, p.accel)[zone] < 0) & s.lv_beyond[zone]
+            # Where `go` applies, 0 < d_tl <= SSD, so the ratio is in (0, 1].
+            ratio = d_tl / np.where(go, ssd, 1.0)
+            f = np.where(late, np.where(go, ratio * ratio - 1.0, 0.0), f)
+    out = np.zeros(s.d_tl.size)
+    out[zone] = f
     return out
 
 
@@ -149,23 +159,28 @@ class JerkParams(ComfortParams):
 
 @register_term("acceleration", ComfortParams, bounds=(-1.0, 0.0))
 def acceleration(tr: Transition, p: ComfortParams) -> np.ndarray:
-    """f = -sqrt(a/a_min) for a <= 0, -sqrt(a/a_max) for a > 0 (asymmetric)."""
+    """f = -sqrt(a/a_min) for a <= 0, -sqrt(a/a_max) for a > 0 (asymmetric), a clipped to the limits."""
     a = _accel(tr, p.accel)
-
-    def f(a):
-        a = np.clip(a, p.a_min, p.a_max)
-        return -np.sqrt(a * np.where(a <= 0, 1.0 / p.a_min, 1.0 / p.a_max))
-    return masked(a != 0, f, a)
+    # Of a/a_max and a/a_min the one that applies is the non-negative one, so the larger.
+    q = np.maximum(a * (1.0 / p.a_max), a * (1.0 / p.a_min))
+    return -np.sqrt(np.minimum(q, 1.0, out=q), out=q)
 
 
 @register_term("jerk", JerkParams, bounds=(-1.0, 0.0))
-def jerk(tr: Transition, p: JerkParams) -> np.ndarray:
-    """f = -(|j| / ((a_max - a_min)/dt))^p, j = (a_t - a_{t-1})/dt; the paper's p is 1/4."""
+def jerk(tr: Transition, p: JerkParams) -> np.ndarray | float:
+    """f = -min(|j| / ((a_max - a_min)/dt), 1)^p, j = (a_t - a_{t-1})/dt; the paper's p is 1/4."""
     scale = tr.dt / (p.a_max - p.a_min)  # 1 / j_max
+
+    def f(j):
+        x = np.abs(j)
+        x *= scale
+        np.minimum(x, 1.0, out=x)
+        if p.exponent == 0.25:  # two square roots are much cheaper than a power
+            return -np.sqrt(np.sqrt(x, out=x), out=x)
+        return -(x ** p.exponent)
+    # Under action repeat the acceleration is held for several steps: j = 0 in most of them.
     j = _jerk(tr, p.accel)
-    if p.exponent == 0.25:  # two square roots are much cheaper than a power
-        return masked(j != 0, lambda j: -np.sqrt(np.sqrt(np.minimum(np.abs(j) * scale, 1.0))), j)
-    return masked(j != 0, lambda j: -(np.minimum(np.abs(j) * scale, 1.0) ** p.exponent), j)
+    return masked(j != 0, f, j)
 
 
 class SpeedParams(TermParams):
@@ -173,7 +188,7 @@ class SpeedParams(TermParams):
 
 
 @register_term("speed", SpeedParams, bounds=(-np.inf, 0.0))
-def speed(tr: Transition, p: SpeedParams) -> np.ndarray:
+def speed(tr: Transition, p: SpeedParams) -> np.ndarray | float:
     """f = -((v - v_limit)/v_limit)^2 when v > v_limit, else 0."""
     v = tr.state.fv_v
     return masked(v > p.v_limit, lambda v: -(((v - p.v_limit) / p.v_limit) ** 2), v)
@@ -184,9 +199,9 @@ class NoParams(TermParams):
 
 
 @register_term("collision", NoParams, bounds=(-1.0, 0.0))
-def collision(tr: Transition, p: NoParams) -> np.ndarray:
+def collision(tr: Transition, p: NoParams) -> np.ndarray | float:
     """f = -1 at a collision (gap to the real LV <= 0), else 0; weight 50 gives the paper's -50."""
-    return np.where(tr.state.gap <= 0.0, -1.0, 0.0)
+    return flag(tr.state.gap <= 0.0)
 
 
 # -- Terms beyond the paper, for learning (rewards_learning.yaml; see docs/model.md) ---------------
@@ -196,7 +211,7 @@ class DesiredSpeedParams(TermParams):
 
 
 @register_term("desired_speed", DesiredSpeedParams, bounds=(-1.0, 0.0))
-def desired_speed(tr: Transition, p: DesiredSpeedParams) -> np.ndarray:
+def desired_speed(tr: Transition, p: DesiredSpeedParams) -> np.ndarray | float:
     """On a free road (effective gap > free_gap): f = -min(|v - v_des| / v_des, 1); else 0."""
     s = tr.state
     return masked(s.eff_gap > p.free_gap,
@@ -204,15 +219,15 @@ def desired_speed(tr: Transition, p: DesiredSpeedParams) -> np.ndarray:
 
 
 @register_term("red_violation", NoParams, bounds=(-1.0, 0.0))
-def red_violation(tr: Transition, p: NoParams) -> np.ndarray:
+def red_violation(tr: Transition, p: NoParams) -> np.ndarray | float:
     """f = -1 in the step the FV crosses the stop line on red (a collision with the virtual vehicle)."""
-    return np.where(tr.red_violation, -1.0, 0.0)
+    return flag(tr.red_violation)
 
 
 @register_term("shield", NoParams, bounds=(-1.0, 0.0))
-def shield(tr: Transition, p: NoParams) -> np.ndarray:
+def shield(tr: Transition, p: NoParams) -> np.ndarray | float:
     """f = -1 in a step where the shield overrode the proposal: the policy should be safe itself."""
-    return np.where(tr.shield, -1.0, 0.0)
+    return flag(tr.shield)
 
 
 class ShieldMarginParams(TermParams):
@@ -222,7 +237,7 @@ class ShieldMarginParams(TermParams):
 
 
 @register_term("shield_margin", ShieldMarginParams, bounds=(-1.0, 0.0))
-def shield_margin(tr: Transition, p: ShieldMarginParams) -> np.ndarray:
+def shield_margin(tr: Transition, p: ShieldMarginParams) -> np.ndarray | float:
     """f = -clip(1 - S_eff / (factor d_safe), 0, 1): approaching the shield's zone costs gradually."""
     s = tr.state
     d_safe = safe_distance(s.fv_v, s.eff_v, p.reaction_time, p.a_min) * p.factor
