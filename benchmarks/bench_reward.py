@@ -11,24 +11,18 @@ Also printed: each term's own cost on the last transition (called alone, so with
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 import timeit
 
 from sicontrol.controllers import make_controller
 from sicontrol.rewards import CompositeReward, load_rewards
-from sicontrol.scenario import expand_cases, load_scenario
 from sicontrol.simulator import Simulator
+
+from _cases import replicated_cases
 
 
 def measure(scenario: str, n: int, steps: int) -> tuple[float, float, dict[str, float]]:
-    base = expand_cases(load_scenario(scenario))
-    cases = []
-    for i in range(n):
-        c = copy.copy(base[i % len(base)])
-        c.index, c.seed = i, i
-        cases.append(c)
-    sim = Simulator(cases)
+    sim = Simulator(replicated_cases(scenario, n))
     idm = make_controller("idm")
     config = load_rewards()
     reward = CompositeReward(config)

@@ -9,7 +9,6 @@ IDM, leader traces prebuilt (their cost is reported separately).
 from __future__ import annotations
 
 import argparse
-import copy
 import time
 
 import gymnasium as gym
@@ -18,8 +17,10 @@ import numpy as np
 import sicontrol
 from sicontrol.controllers import make_controller
 from sicontrol.leaders import build_leader_traces
-from sicontrol.scenario import expand_cases, load_scenario
+from sicontrol.scenario import load_scenario
 from sicontrol.simulator import Simulator
+
+from _cases import replicated_cases
 
 
 def bench_env(seconds: float) -> tuple[float, float]:
@@ -40,13 +41,7 @@ def bench_env(seconds: float) -> tuple[float, float]:
 
 def bench_batch(n: int, seconds: float, duration: float = 60.0) -> tuple[float, float]:
     scenario = load_scenario("signal_matrix")
-    base = expand_cases(scenario)
-    cases = []
-    for i in range(n):
-        c = copy.copy(base[i % len(base)])
-        c.index, c.seed = i, 1000 + i
-        c.scenario = c.scenario.model_copy(update={"duration": duration})
-        cases.append(c)
+    cases = replicated_cases("signal_matrix", n, seed0=1000, duration=duration)
     t0 = time.perf_counter()
     leaders = build_leader_traces(cases, int(round(duration / scenario.dt)), scenario.dt)
     build = time.perf_counter() - t0

@@ -8,7 +8,6 @@ numba into the venv to compare them). All timings single-threaded, each expressi
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 import timeit
@@ -17,20 +16,15 @@ import numpy as np
 
 from sicontrol.controllers import make_controller
 from sicontrol.rewards import load_rewards
-from sicontrol.scenario import expand_cases, load_scenario
 from sicontrol.simulator import Simulator
+
+from _cases import replicated_cases
 
 N, STEPS = 4096, 400
 
 
 def transition():
-    base = expand_cases(load_scenario("ou_leader"))
-    cases = []
-    for i in range(N):
-        c = copy.copy(base[i % len(base)])
-        c.index, c.seed = i, i
-        cases.append(c)
-    sim = Simulator(cases)
+    sim = Simulator(replicated_cases("ou_leader", N))
     idm = make_controller("idm")
     state = sim.reset()
     for _ in range(STEPS):
