@@ -32,7 +32,7 @@ def time_to_collision(gap: np.ndarray, v_follower: np.ndarray, v_leader: np.ndar
 def stopping_sight_distance(v: np.ndarray, reaction_time: np.ndarray | float,
                             a_comf: np.ndarray | float) -> np.ndarray:
     """SSD = v T_r + v^2 / (2 |a_comf|) (m)."""
-    return v * (reaction_time + v / (2.0 * np.abs(a_comf)))
+    return v * reaction_time + v * v / (2.0 * np.abs(a_comf))
 
 
 def safe_distance(v_follower: np.ndarray, v_leader: np.ndarray, reaction_time: np.ndarray | float,
