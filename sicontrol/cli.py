@@ -137,6 +137,8 @@ def rewards_plot(rewards: RewardsOpt = None,
 # -- data ----------------------------------------------------------------------------------
 CorridorOpt = Annotated[Path, typer.Option("--corridor", help="corridor YAML")]
 DatasetOut = Annotated[Path, typer.Option("--out", help="new dataset directory, e.g. data/pairs/NAME")]
+SlimOpt = Annotated[bool, typer.Option(
+    "--slim", help="keep only what simulation reads: no jerk or raw columns (datasets to ship)")]
 
 
 def _report_dataset(table: pd.DataFrame, out: Path) -> None:
@@ -151,6 +153,7 @@ def data_import_pneuma(
     files: Annotated[list[Path], typer.Argument(help="raw pNEUMA files (.csv or .csv.gz)")],
     corridor: CorridorOpt, out: DatasetOut,
     skip_bad_rows: Annotated[bool, typer.Option(help="skip malformed lines and report them")] = False,
+    slim: SlimOpt = False,
 ) -> None:
     """Project raw pNEUMA tracks onto a corridor, pair them, smooth them, split them 60/40."""
     from sicontrol.data.corridor import load_corridor
@@ -160,7 +163,8 @@ def data_import_pneuma(
     c = load_corridor(corridor)
     out_dir = new_run_dir(out, out.parent, out.name)
     try:
-        table, bad = import_pneuma(files, c, out_dir, skip_bad_rows, {"corridor_file": str(corridor)})
+        table, bad = import_pneuma(files, c, out_dir, skip_bad_rows, {"corridor_file": str(corridor)},
+                                   slim=slim)
     except BaseException:
         if out_dir.exists() and not any(out_dir.iterdir()):
             out_dir.rmdir()
@@ -182,6 +186,7 @@ def data_import_csv(
     accel_col: Annotated[Optional[str], typer.Option(help="recorded acceleration, kept raw")] = None,
     type_col: Annotated[Optional[str], typer.Option(help="vehicle type (filtered by the corridor)")] = None,
     time_scale: Annotated[float, typer.Option(help="time units to seconds (0.001 for ms)")] = 1.0,
+    slim: SlimOpt = False,
 ) -> None:
     """Import long-format recordings (NGSIM, highD exports, your own) in road coordinates."""
     from sicontrol.data.corridor import load_corridor
@@ -192,7 +197,7 @@ def data_import_csv(
     out_dir = new_run_dir(out, out.parent, out.name)
     try:
         table = import_long_csv(files, c, out_dir, id_col, time_col, x_col, lane_col, speed_col,
-                                accel_col, type_col, time_scale)
+                                accel_col, type_col, time_scale, slim)
     except BaseException:
         if out_dir.exists() and not any(out_dir.iterdir()):
             out_dir.rmdir()

@@ -50,9 +50,17 @@ def write_csv(path: Path, df: pd.DataFrame) -> Path:
     return atomic_write(path, lambda p: df.to_csv(p, index=False))
 
 
-def write_parquet(path: Path, df: pd.DataFrame, compression_level: int = 3) -> Path:
+def write_parquet(path: Path, df: pd.DataFrame, compression_level: int = 3,
+                  split_floats: bool = False) -> Path:
+    """zstd parquet, atomically. `split_floats`: byte-stream-split encoding for float columns (no
+    dictionary), which lets zstd find the repeats in smooth float series: for datasets to ship."""
+    options: dict[str, Any] = {}
+    if split_floats:
+        floats = [c for c in df.columns if df[c].dtype.kind == "f"]
+        options = {"use_byte_stream_split": floats,
+                   "use_dictionary": [c for c in df.columns if c not in floats]}
     return atomic_write(path, lambda p: df.to_parquet(p, index=False, compression="zstd",
-                                                      compression_level=compression_level))
+                                                      compression_level=compression_level, **options))
 
 
 def save_figure(path: Path, fig: Any, dpi: int = 110) -> Path:

@@ -119,6 +119,15 @@ def test_pairs_lane_change_types_and_duration(tmp_path, cli):
     assert meta["counts"]["pairs"] == 2 and meta["sources"] == [str(src)]
     again = cli("data", "import-pneuma", str(src), "--corridor", str(corridor), "--out", str(out))
     assert again.returncode == 2 and "never" in again.stderr
+    slim = cli("data", "import-pneuma", str(src), "--corridor", str(corridor), "--out",
+               str(tmp_path / "slim"), "--slim")
+    assert slim.returncode == 0, slim.stderr
+    small = pd.read_parquet(tmp_path / "slim" / "pairs.parquet")
+    kept = [c for c in data.columns if not c.endswith(("_raw", "_j"))]
+    assert list(small.columns) == kept == ["pair_id", "t", "lv_x", "lv_v", "lv_a", "fv_x", "fv_v",
+                                           "fv_a", "lane"]
+    pd.testing.assert_frame_equal(small, data[kept])
+    assert yaml.safe_load((tmp_path / "slim" / "dataset.yaml").read_text())["slim"] is True
 
 
 def _bad_file(tmp_path, kind):

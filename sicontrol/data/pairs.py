@@ -3,7 +3,8 @@
 Output (a dataset directory, never overwritten):
 - pairs.parquet: a row per pair and sample: pair_id, t (recording clock, s), lv_x, lv_v, lv_a, fv_x,
   fv_v, fv_a, lane, the smoothed jerks lv_j, fv_j, and the raw columns *_x_raw, *_v_raw, *_a_raw
-  (projected positions; speed and acceleration as the file gave them). x is metres from the stop line,
+  (projected positions; speed and acceleration as the file gave them); a `slim` dataset keeps only
+  what simulation reads (no jerk or raw columns). x is metres from the stop line,
   negative upstream, of the same reference point of the vehicle as the source (pNEUMA: the centre).
 - pairs.csv: a row per pair (ids, source, times, duration, signal phase on arrival, lane, split).
 - dataset.yaml: provenance (sources, corridor, smoother, counts, split seed), and the signal plan.
@@ -140,8 +141,11 @@ def _split(n: int, fraction: float, seed: int) -> np.ndarray:
 
 
 def build_dataset(tracks: list[RoadTrack], corridor: Corridor, out_dir: Path,
-                  sources: list[str], extra: dict | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Pair, cut, split and write a dataset directory; returns (pairs table, samples table)."""
+                  sources: list[str], extra: dict | None = None, slim: bool = False
+                  ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Pair, cut, split and write a dataset directory; returns (pairs table, samples table).
+
+    `slim` drops the jerk and raw columns (the shipped dataset: about a third of the size)."""
     if not tracks:
         raise InputError("no sample lies on the corridor (check its polyline, lanes and vehicle "
                          "types against the file)", file=", ".join(sources))
@@ -193,6 +197,8 @@ def build_dataset(tracks: list[RoadTrack], corridor: Corridor, out_dir: Path,
                      "split": labels[pid - 1]})
     table = pd.DataFrame(rows)
     data = pd.concat(parts, ignore_index=True)
+    if slim:
+        data = data.drop(columns=[c for c in data.columns if c.endswith(("_raw", "_j"))])
     for col in data.columns:
         if data[col].dtype == np.float64 and col != "t":
             if not col.endswith("_raw"):
@@ -203,13 +209,13 @@ def build_dataset(tracks: list[RoadTrack], corridor: Corridor, out_dir: Path,
             data[col] = data[col].astype(np.float32)
     out_dir.mkdir(parents=True, exist_ok=True)
     # Datasets are written once and shipped: spend the time on the strongest compression.
-    write_parquet(out_dir / "pairs.parquet", data, compression_level=19)
+    write_parquet(out_dir / "pairs.parquet", data, compression_level=19, split_floats=True)
     write_csv(out_dir / "pairs.csv", table)
     write_yaml(out_dir / "dataset.yaml", {
         "name": out_dir.name,
         "created": _dt.datetime.now().isoformat(timespec="seconds"),
         "sources": sources, "corridor": corridor.model_dump(mode="json"),
-        "counts": {"tracks_on_corridor": len(tracks), "pairs": len(table),
+        "slim": slim, "counts": {"tracks_on_corridor": len(tracks), "pairs": len(table),
                    "train": int((table["split"] == "train").sum()),
                    "test": int((table["split"] == "test").sum())},
         **(extra or {}), "provenance": provenance()})
@@ -217,7 +223,7 @@ def build_dataset(tracks: list[RoadTrack], corridor: Corridor, out_dir: Path,
 
 
 def import_pneuma(files: list[Path], corridor: Corridor, out_dir: Path, skip_bad_rows: bool = False,
-                  extra: dict | None = None) -> tuple[pd.DataFrame, BadRows]:
+                  extra: dict | None = None, slim: bool = False) -> tuple[pd.DataFrame, BadRows]:
     """Stream raw pNEUMA files onto the corridor and write the paired dataset."""
     bad = BadRows()
     tracks: list[RoadTrack] = []
@@ -225,14 +231,16 @@ def import_pneuma(files: list[Path], corridor: Corridor, out_dir: Path, skip_bad
         tracks.extend(project_pneuma(read_pneuma(f, skip_bad_rows, bad), corridor, str(f)))
     table, _ = build_dataset(tracks, corridor, out_dir, [str(f) for f in files],
                              {**(extra or {}), "bad_rows_skipped": len(bad),
-                              "bad_rows": [f"line {ln}: {why}" for ln, why in bad.rows[:200]]})
+                              "bad_rows": [f"line {ln}: {why}" for ln, why in bad.rows[:200]]},
+                             slim=slim)
     return table, bad
 
 
 def import_long_csv(files: list[Path], corridor: Corridor, out_dir: Path, id_col: str,
                     time_col: str, x_col: str, lane_col: str | None = None,
                     speed_col: str | None = None, accel_col: str | None = None,
-                    type_col: str | None = None, time_scale: float = 1.0) -> pd.DataFrame:
+                    type_col: str | None = None, time_scale: float = 1.0, slim: bool = False
+                    ) -> pd.DataFrame:
     """Long-format recordings (a row per vehicle and sample) in 1-D road coordinates."""
     if corridor.linear is None:
         raise InputError("import-csv needs a corridor with 'linear:' road coordinates",
@@ -283,7 +291,7 @@ def import_long_csv(files: list[Path], corridor: Corridor, out_dir: Path, id_col
     table, _ = build_dataset(tracks, corridor, out_dir, [str(f) for f in files],
                              {"columns": {"id": id_col, "time": time_col, "x": x_col,
                                           "lane": lane_col, "speed": speed_col,
-                                          "accel": accel_col, "type": type_col}})
+                                          "accel": accel_col, "type": type_col}}, slim=slim)
     return table
 
 
