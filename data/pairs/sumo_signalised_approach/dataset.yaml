@@ -1,5 +1,5 @@
 name: sumo_signalised_approach
-created: '2026-12-13T11:48:21'
+created: '2026-12-13T12:41:01'
 sources:
 - ../shared/data/sumo_signalised_approach/pneuma_format_noisy.csv.gz
 corridor:
@@ -49,6 +49,7 @@ corridor:
     polyorder: 3
   split_seed: 0
   train_fraction: 0.6
+slim: true
 counts:
   tracks_on_corridor: 320
   pairs: 160
@@ -58,7 +59,7 @@ corridor_file: data/corridors/sumo_signalised_approach.yaml
 bad_rows_skipped: 0
 bad_rows: []
 provenance:
-  created: '2026-12-13T11:48:21'
+  created: '2026-12-13T12:41:01'
   command:
   - .venv/bin/sictl
   - data
@@ -68,7 +69,8 @@ provenance:
   - data/corridors/sumo_signalised_approach.yaml
   - --out
   - data/pairs/sumo_signalised_approach
-  git_commit: 69f900f5326fcf597694f7e84a888b2ff282a0ce+dirty
+  - --slim
+  git_commit: 77c9eb8102aa201ae8ff7c8b4a5dc3b6eee55fc2+dirty
   versions:
     python: 3.11.7
     platform: Linux-6.18.44-fc-v1607-x86_64-with-glibc2.36
