@@ -81,8 +81,10 @@ def main() -> None:
                     out[i] = math.exp(-0.5 * u * u)
                 else:
                     out[i] = 0.0
-        out = np.empty(N)
-        acc_nb(a, out), jerk_nb(j, j_scale, out), eff_nb(gap, v, out)  # compile
+        out = np.empty(N)  # the first calls compile
+        acc_nb(a, out)
+        jerk_nb(j, j_scale, out)
+        eff_nb(gap, v, out)
         rows["acceleration"]["numba"] = us(lambda: acc_nb(a, np.empty(N)))
         rows["jerk"]["numba"] = us(lambda: jerk_nb(j, j_scale, np.empty(N)))
         rows["efficiency"]["numba"] = us(lambda: eff_nb(gap, v, np.empty(N)))

@@ -174,7 +174,7 @@ class CompositeReward:
         idle_running = None if running.all() else np.flatnonzero(~running)
         idle_active = None if tr.active.all() else np.flatnonzero(~tr.active)
         out: dict[str, np.ndarray] = {}
-        parts: list[np.ndarray] = []
+        total = np.zeros(n)
         for spec, weight, params in self.config.terms:
             value = spec.fn(tr, params)
             if np.ndim(value) == 0:
@@ -188,13 +188,7 @@ class CompositeReward:
             if idle is not None:
                 value[idle] = 0.0
             out["r_" + spec.name] = value
-            parts.append(value)
-        if len(parts) >= 2:
-            total = parts[0] + parts[1]
-            for value in parts[2:]:
-                total += value
-        else:
-            total = parts[0].copy() if parts else np.zeros(n)
+            total += value
         out["reward"] = total
         return out
 
