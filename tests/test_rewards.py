@@ -10,6 +10,7 @@ from sicontrol.rewards.registry import probe_transition
 from sicontrol.rewards.terms import ComfortParams, DesiredSpeedParams, EfficiencyParams, JerkParams
 from sicontrol.rewards.terms import NoParams, ShieldMarginParams, SignalParams, SpeedParams, TTCParams
 from sicontrol.signal import AMBER, GREEN, RED
+from sicontrol.simulator import Transition
 
 TTC = TTCParams(threshold=4.0, leader="real")
 EFF = EfficiencyParams(s0=2.0, T=1.5, sigma=1.0, range=200.0, leader="real")
@@ -150,13 +151,24 @@ finite = st.floats(-1e4, 1e4, allow_nan=False)
 nonneg = st.floats(0, 100, allow_nan=False)
 
 
+state = st.fixed_dictionaries({
+    "gap": finite, "eff_gap": finite, "fv_v": nonneg, "lv_v": nonneg, "fv_a": st.floats(-4, 2),
+    "a_prev": st.floats(-4, 2), "d_tl": finite, "phase": st.sampled_from([0, 1, 2, 3]),
+    "lv_beyond": st.booleans()})
+
+
+def _probe(states: list[dict]) -> Transition:
+    """A batch transition of these states: the effective leader is the LV, a_cmd the applied a."""
+    col = {k: np.array([s[k] for s in states]) for k in states[0]}
+    a_prev = col.pop("a_prev")
+    return probe_transition(**col, eff_v=col["lv_v"], a_cmd=col["fv_a"], a_cmd_prev=a_prev,
+                            jerk=(col["fv_a"] - a_prev) / 0.04, fv_x=-col["d_tl"])
+
+
 @settings(max_examples=300, deadline=None)
-@given(gap=finite, eff_gap=finite, v=nonneg, lv_v=nonneg, a=st.floats(-4, 2), a_prev=st.floats(-4, 2),
-       d_tl=finite, phase=st.sampled_from([0, 1, 2, 3]), beyond=st.booleans())
-def test_every_term_stays_in_its_documented_range(gap, eff_gap, v, lv_v, a, a_prev, d_tl, phase, beyond):
-    tr = probe_transition(gap=gap, eff_gap=eff_gap, fv_v=v, lv_v=lv_v, eff_v=lv_v, fv_a=a,
-                          jerk=(a - a_prev) / 0.04, a_cmd=a, a_cmd_prev=a_prev, d_tl=d_tl, fv_x=-d_tl,
-                          phase=phase, lv_beyond=beyond)
+@given(s=state)
+def test_every_term_stays_in_its_documented_range(s):
+    tr = _probe([s])
     for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms:
         f = spec.fn(tr, params)
         lo, hi = spec.bounds
@@ -214,19 +226,6 @@ def test_zero_weight_switches_a_term_off():
     data = {"terms": {"ttc": {"weight": 0, "params": {"threshold": 4, "leader": "real"}},
                       "collision": {"weight": 50, "params": {}}}}
     assert [s.name for s, _, _ in parse_rewards(data).terms] == ["collision"]
-
-
-state = st.fixed_dictionaries({
-    "gap": finite, "eff_gap": finite, "fv_v": nonneg, "lv_v": nonneg, "fv_a": st.floats(-4, 2),
-    "a_prev": st.floats(-4, 2), "d_tl": finite, "phase": st.sampled_from([0, 1, 2, 3]),
-    "lv_beyond": st.booleans()})
-
-
-def _probe(states: list[dict]) -> object:
-    col = {k: np.array([s[k] for s in states]) for k in states[0]}
-    a_prev = col.pop("a_prev")
-    return probe_transition(**col, eff_v=col["lv_v"], a_cmd=col["fv_a"], a_cmd_prev=a_prev,
-                            jerk=(col["fv_a"] - a_prev) / 0.04, fv_x=-col["d_tl"])
 
 
 @settings(max_examples=150, deadline=None)
