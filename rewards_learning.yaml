@@ -1,9 +1,10 @@
-# The paper's composite plus three documented terms that make it learnable in minutes
+# The paper's composite plus documented terms that make it learnable in minutes
 # (docs/model.md, docs/results.md). The paper-exact composite stays in rewards.yaml.
 description: >
   Paper terms and weights, plus: desired_speed (drive on at v_des = 15 m/s on a free road; the paper's
   terms give almost nothing for driving on), red_violation (running the red costs like a collision
-  with the virtual stop-line vehicle), shield (each step the shield has to override the policy costs)
+  with the virtual stop-line vehicle), stop_short (standing at red more than 2 m before the line
+  with nothing ahead costs linearly), shield (each step the shield has to override the policy costs)
   and shield_margin (approaching the shield's zone costs gradually); the speed-limit weight is 20
   (paper 2: agents raced a green at 21 m/s and then ran the red); the jerk term penalises |j|
   linearly (exponent 1, weight 20) instead of the paper's fourth root, which costs any change almost
@@ -38,6 +39,11 @@ terms:
   red_violation:
     weight: 50.0
     params: {}
+  # Standing at red short of the line costs linearly (the signal term's log-normal tail is flat
+  # there): policies without it stood a median 15-25 m short (docs/results.md, issue 11).
+  stop_short:
+    weight: 3.0
+    params: {s0: 2.0, scale: 20.0, v_stand: 1.0, influence_distance: 200.0}
   shield:
     weight: 5.0
     params: {}

@@ -16,7 +16,9 @@ reward_scale: 0.1
 # Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
 # acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).
 max_change: 1.0
-observation: {sensor_range: 200, spat: true, previous_acceleration: true}
+# line_log_distance: the distance to the line on a log scale; without it the policies stood a
+# median 15-25 m short of the line at red (docs/model.md "Observation").
+observation: {sensor_range: 200, spat: true, previous_acceleration: true, line_log_distance: true}
 hyperparameters:
   actor_learning_rate: 1.0e-3
   critic_learning_rate: 2.0e-3

@@ -334,7 +334,8 @@ ALGOS = ("ddpg", "sac", "td3")
 def sweep_cmd(
     targets: Annotated[list[str], typer.Argument(
         help="a scenario with a grid (path or shipped name), or 'train' for a training grid")],
-    model: Annotated[Optional[list[Path]], typer.Option("--model", help="a training run (repeatable)")] = None,
+    model: Annotated[Optional[list[Path]], typer.Option(
+        "--model", help="a training run (repeatable); for 'results', a run shown beside the grid")] = None,
     controller: Annotated[Optional[list[str]], typer.Option("--controller", "-c",
                                                             help="controller spec (repeatable)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
@@ -368,7 +369,7 @@ def sweep_cmd(
         if len(targets) != 2:
             raise InputError("give the grid directory: sictl sweep results runs/<grid> --out FILE",
                              field="GRID")
-        _results_page(Path(targets[1]), out)
+        _results_page(Path(targets[1]), out, model or [])
         return
     if len(targets) > 1:
         raise InputError(f"one scenario at a time (got {targets})", field="SCENARIO")
@@ -459,13 +460,18 @@ def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, wo
         raise typer.Exit(1)
 
 
-def _results_page(grid_dir: Path, out: Path | None) -> None:
+def _results_page(grid_dir: Path, out: Path | None, arms: list[Path]) -> None:
     from sicontrol.experiments.results import build_page
+    from sicontrol.training.run import load_policy
 
     if out is None:
         raise InputError("give the page to write: --out docs/results.md", field="--out")
+    for arm in arms:
+        load_policy(arm)  # a run beside the grid must be a finished training run: exit 2 if not
+    command = " ".join(["sictl sweep results", str(grid_dir), "--out", str(out)]
+                       + [f"--model {a}" for a in arms])
     with err_console.status(f"measuring IDM and the grid's statistics for {out}"):
-        page = build_page(grid_dir, out)
+        page = build_page(grid_dir, out, command=command, arms=arms)
     console.print(f"wrote {page}")
 
 

@@ -10,7 +10,7 @@ for all cases).
 
 Observation (float32, each scaled to order 1): v / v_limit, dv / v_limit, gap / sensor_range,
 d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle and
-the last applied acceleration / max|a|. With no LV in sensor range the gap reads the range and
+the last applied acceleration / max|a|, and log(1 + d_tl) / log(1 + sensor_range). With no LV in sensor range the gap reads the range and
 dv = 0; with no signal, or once the FV is past the stop line, d_tl reads the range and the light is
 all zeros.
 """
@@ -39,10 +39,13 @@ class ObservationSpec(StrictModel):
     sensor_range: PositiveFloat = Field(200.0, description="LV farther than this is not seen (m)")
     spat: bool = Field(False, description="add the time left in the current phase (SPaT)")
     previous_acceleration: bool = Field(False, description="add the last applied acceleration")
+    line_log_distance: bool = Field(
+        False, description="add the distance to the stop line on a log scale, which resolves the "
+        "last metres before the line")
 
     @property
     def size(self) -> int:
-        return 7 + int(self.spat) + int(self.previous_acceleration)
+        return 7 + int(self.spat) + int(self.previous_acceleration) + int(self.line_log_distance)
 
 
 def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
@@ -66,6 +69,10 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
         j += 1
     if spec.previous_acceleration:
         obs[:, j] = s.fv_a / np.maximum(np.abs(c.a_min), c.a_max)
+        j += 1
+    if spec.line_log_distance:
+        # d_tl / range gives the 5 m before the line 0.025 of the span; this gives them 0.34.
+        obs[:, j] = np.log1p(obs[:, 3] * rng) / np.log1p(rng)
     np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
     return obs.astype(np.float32)
 

@@ -59,6 +59,21 @@ def test_info_and_signal_features():
     assert not info["shield"] and not info["collision"] and not (term or trunc)
 
 
+def test_log_distance_to_the_line_feature():
+    obs_all = {"spat": True, "previous_acceleration": True, "line_log_distance": True}
+    env = SignalisedIntersectionEnv("signal_matrix", observation=obs_all)
+    obs, _ = env.reset(options={"case": 8})   # 350 m out: beyond the 200 m range, reads the range
+    assert obs.shape == (10,) and obs[9] == pytest.approx(1.0)
+    # The same case without the feature observes the same first nine values
+    base, _ = SignalisedIntersectionEnv("signal_matrix", observation=obs_all | {
+        "line_log_distance": False}).reset(options={"case": 8})
+    assert base.tolist() == obs[:9].tolist()
+    # 5 m before the line: log(6)/log(201) = 1.7918/5.3033
+    sim = env.loop.sim
+    sim.state.fv_x[:] = -5.0
+    assert env.loop.observe()[0, 9] == pytest.approx(1.791759 / 5.303305, rel=1e-6)
+
+
 def test_collision_terminates_without_shield():
     scenario = load_scenario("hard_brake").model_copy(update={"shield": False})
     env = SignalisedIntersectionEnv(scenario)

@@ -8,7 +8,8 @@ from sicontrol.inputs import InputError
 from sicontrol.rewards import TERMS, CompositeReward, load_rewards, parse_rewards
 from sicontrol.rewards.registry import probe_transition
 from sicontrol.rewards.terms import ComfortParams, DesiredSpeedParams, EfficiencyParams, JerkParams
-from sicontrol.rewards.terms import NoParams, ShieldMarginParams, SignalParams, SpeedParams, TTCParams
+from sicontrol.rewards.terms import NoParams, ShieldMarginParams, SignalParams, SpeedParams, StopShortParams
+from sicontrol.rewards.terms import TTCParams
 from sicontrol.signal import AMBER, GREEN, RED
 from sicontrol.simulator import Transition
 
@@ -22,9 +23,9 @@ JERK = JerkParams(a_min=-4.0, a_max=2.0, accel="applied", exponent=0.25)
 
 # Each term as an (N,) array per case (a term may return a scalar, its value for every case).
 (acceleration, collision, desired_speed, efficiency, jerk, red_violation, shield, shield_margin,
- signal, speed, ttc) = (TERMS[name].values for name in (
+ signal, speed, stop_short, ttc) = (TERMS[name].values for name in (
     "acceleration", "collision", "desired_speed", "efficiency", "jerk", "red_violation", "shield",
-    "shield_margin", "signal", "speed", "ttc"))
+    "shield_margin", "signal", "speed", "stop_short", "ttc"))
 
 
 def lognormal_pdf(x, mu, sigma):
@@ -112,6 +113,23 @@ def test_learning_terms():
     m = ShieldMarginParams(factor=1.3, reaction_time=1.5, a_min=-4.0)
     tr = probe_transition(fv_v=10.0, eff_v=0.0, eff_gap=[40.0, 35.75 / 2, -1.0])
     assert shield_margin(tr, m).tolist() == pytest.approx([0.0, -0.5, -1.0])
+
+
+def test_stop_short_costs_standing_far_back_at_red_with_nothing_ahead():
+    p = StopShortParams(s0=2.0, scale=20.0, v_stand=0.5, influence_distance=200.0)
+    # standing at red, the LV long gone (gap >> d_tl): -(d_tl - 2)/20, capped at -1
+    d = np.array([2.0, 12.0, 22.0, 62.0, 1.0])
+    tr = probe_transition(phase=RED, fv_v=0.0, d_tl=d, fv_x=-d, gap=1000.0)
+    assert stop_short(tr, p).tolist() == pytest.approx([0.0, -0.5, -1.0, -1.0, 0.0])
+    # no cost: moving (0.5 m/s is not standing), green or amber, a queue ahead of the line
+    # (gap < d_tl), beyond the influence distance, past the line, no signal (d_tl NaN)
+    free = dict(phase=RED, fv_v=0.0, d_tl=30.0, fv_x=-30.0, gap=1000.0)
+    for change in ({"fv_v": 0.5}, {"phase": GREEN}, {"phase": AMBER}, {"gap": 20.0},
+                   {"d_tl": 250.0, "fv_x": -250.0}, {"d_tl": -3.0, "fv_x": 3.0},
+                   {"d_tl": np.nan}):
+        assert stop_short(probe_transition(**(free | change)), p)[0] == 0.0, change
+    # the LV's rear exactly at the line (gap = d_tl) counts as nothing ahead
+    assert stop_short(probe_transition(**(free | {"gap": 30.0})), p)[0] == -1.0  # (30 - 2)/20 > 1: capped
 
 
 def test_speed_and_collision():

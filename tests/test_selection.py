@@ -47,6 +47,34 @@ def test_validation_score_by_hand():
     assert (failed, jerk) == (3, 0.3) and score == pytest.approx(-(3 + 0.3 / 1.3))
 
 
+def test_a_policy_that_stands_still_does_not_beat_one_that_drives():
+    """Measured (issue 11): a DDPG policy that never moved failed 2 validation checks, as did later
+    policies that drove but stood 5-6 m short; it was kept for its lower jerk. U counts each case
+    it left short of the line against all five checks of the signal matrix."""
+    sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 500.0,
+          "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.1,
+          "max_stop_distance": 0.0}
+    hb = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0, "max_decel": 3.0,
+          "max_accel": 1.0, "rms_jerk_10hz": 0.5}
+    names = ["validation/signal_matrix_validation", "validation/hard_brake_validation"]
+    bars = {"validation/hard_brake_validation": 0.11}
+
+    def metrics(crossed_pct, stop, hb_jerk):
+        m = {f"{names[0]}/{k}": v for k, v in
+             (sm | {"crossed_pct": crossed_pct, "max_stop_distance": stop}).items()}
+        return m | {f"{names[1]}/{k}": v for k, v in (hb | {"mean_abs_jerk": hb_jerk}).items()}
+    # standing still: fails "every case crosses" (and on hard_brake passes everything: jerk 0.04)
+    still = validation_score(metrics(0.0, 0.0, 0.04), names, bars)
+    # driving: every case crosses, stands 5.5 m short, a little rougher than the bar
+    drives = validation_score(metrics(100.0, 5.5, 0.13), names, bars)
+    assert still[1] == 1 and drives[1] == 2
+    assert still[0] == pytest.approx(-(1 + 5 * 1.0 + 0.04 / 1.04))  # 5 checks on signal_matrix
+    assert drives[0] == pytest.approx(-(2 + 0.13 / 1.13)) and drives[0] > still[0]
+    # a share left short counts in proportion: 1 case in 4 -> U = 5/4
+    quarter = validation_score(metrics(75.0, 2.0, 0.10), names, bars)
+    assert quarter[1] == 1 and quarter[0] == pytest.approx(-(1 + 1.25 + 0.10 / 1.10))
+
+
 def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
     cfg = tmp_path / "sel.yaml"
     cfg.write_text(SMALL.format(algo="ddpg", steps=300, extra=EXTRA["ddpg"])

@@ -45,11 +45,21 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     assert before == {t.seed: (t.run_dir / "result.json").stat().st_mtime_ns for t in tasks[:2]}
     # The results page from this grid: one command, every table, commit, machine, wall times
     page = tmp_path / "docs" / "results.md"
+    arm = tasks[0].run_dir  # a training run shown beside the grid, as the paper arm is
     r = subprocess.run([sys.executable, "-m", "sicontrol.cli", "sweep", "results",
-                        str(tmp_path / "g"), "--out", str(page)], capture_output=True, text=True,
-                       timeout=600)
+                        str(tmp_path / "g"), "--out", str(page), "--model", str(arm)],
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     text = page.read_text()
+    beside = text[text.index("## Runs beside the grid"):]
+    assert f"| {arm.name} | " in beside and f"--model {arm}" in text
+    # its learning curve is copied beside the page where the run drew one (150 decisions: none)
+    assert (tmp_path / "docs" / "results_figures" / f"{arm.name}_training_curve.png").exists() \
+        == (arm / "training_curve.png").exists()
+    # evaluated afresh, the arm's figures are the grid's for the same run
+    res = json.loads((arm / "result.json").read_text())
+    row = next(line for line in beside.splitlines() if line.startswith(f"| {arm.name} |"))
+    assert f"{res['signal_matrix/red_violations']:.0f}, {res['signal_matrix/crossed_pct']:.0f}, " in row
     for part in ("sictl sweep results", "at commit", "machine (this page)", "training wall time",
                  "IDM with and without the shield", "idm:shield=off", "ddpg-small", "IQM [95 % CI]",
                  "P(X > Y)", "stress/cut_in", "profiles.png"):
@@ -60,6 +70,10 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
                         str(tmp_path / "nothing"), "--out", str(page)], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 2 and "not a grid directory" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "sicontrol.cli", "sweep", "results",
+                        str(tmp_path / "g"), "--out", str(page), "--model", str(tmp_path / "nope")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "nope" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_grid_killed_midway_and_rerun_completes(tmp_path):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import time
 from pathlib import Path
 
@@ -35,18 +36,7 @@ def load_grid(grid_dir: Path) -> list[dict]:
         raise InputError("not a grid directory", file=grid_dir)
     out = []
     for f in sorted(grid_dir.glob("*/result.json")):
-        r = json.loads(f.read_text())
-        run = f.parent
-        timing = run / "timing.csv"
-        if timing.exists():
-            t = pd.read_csv(timing, header=None, names=["wall_s", "decisions"])
-            r["train_wall_s"] = float(t["wall_s"].sum())
-            r["decisions"] = int(t["decisions"].iloc[-1])
-        cfg = run / "config.yaml"
-        if cfg.exists():
-            prov = (yaml.safe_load(cfg.read_text()) or {}).get("provenance", {})
-            r["commit"] = prov.get("git_commit")
-            r["platform"] = (prov.get("versions") or {}).get("platform")
+        r = {**json.loads(f.read_text()), **_provenance(f.parent)}
         r.setdefault("status", "finished")
         out.append(r)
     return out
@@ -107,11 +97,94 @@ def _scenario_row(who: str, name: str, f: dict, failed: list[str]) -> dict:
             "failed": ", ".join(failed) or "-"}
 
 
+def _run_row(r: dict, names, bar: float, stress) -> dict:
+    """A run's row of the competence table: its key figures and the checks it failed."""
+    v = verdicts(r, names, bar, stress)
+    test_failed = [f"{n}: {c}" for n in TEST_SCENARIOS for c in v.get(n, [])]
+    stress_failed = [f"{n.split('/', 1)[1]}: {c}" for n in stress for c in v.get(n, [])]
+    hb = figures_of("hard_brake", r)
+    sm = figures_of("signal_matrix", r)
+    return {
+        "algorithm": _label(r), "seed": r["seed"], "train wall (s)": r.get("train_wall_s"),
+        "decisions": r.get("decisions"),
+        "hard_brake min gap, mean \\|jerk\\|, RMS 10 Hz": (
+            f"{hb['min_gap']:.2f} m, {hb['mean_abs_jerk']:.3f}, {hb['rms_jerk_10hz']:.3f}"
+            if hb else ""),
+        "signal_matrix reds, crossed %, max stop (m)": (
+            f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}"
+            if sm else ""),
+        "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
+        "competent (stress)": not stress_failed and all(n in v for n in stress),
+        "failed checks": "; ".join(test_failed + stress_failed) or "-"}
+
+
+def run_record(run: Path) -> dict:
+    """A training run's record as a grid's result.json holds it (algorithm, seed, the figures on
+    the test and stress scenarios, measured now by `competence.measure`), with its training wall
+    time, decisions, episodes and commit: for runs shown beside a grid (the paper arm)."""
+    from sicontrol.experiments.competence import measure
+    from sicontrol.training.policy import TrainedPolicy
+    from sicontrol.training.run import load_run_config
+    from sicontrol.experiments.training_grid import eval_scenarios
+
+    config = load_run_config(run)
+    r = {"algo": config.algo, "seed": config.seed, "variant": run.name, "run_dir": str(run),
+         **_provenance(run), **measure(TrainedPolicy(run, config), eval_scenarios())}
+    progress = run / "progress.csv"
+    # a row per finished episode under a header; a run with no finished episode may have neither
+    lines = progress.read_text().splitlines() if progress.exists() else None
+    r["episodes"] = None if lines is None else max(len([x for x in lines if x.strip()]) - 1, 0)
+    return r
+
+
+def _provenance(run: Path) -> dict:
+    """Training wall time and decisions (timing.csv: seconds per session, summed), commit and
+    platform (config.yaml) of a run."""
+    r: dict = {}
+    timing = run / "timing.csv"
+    if timing.exists():
+        t = pd.read_csv(timing, header=None, names=["wall_s", "decisions"])
+        r["train_wall_s"] = float(t["wall_s"].sum())
+        r["decisions"] = int(t["decisions"].iloc[-1])
+    cfg = run / "config.yaml"
+    if cfg.exists():
+        prov = (yaml.safe_load(cfg.read_text()) or {}).get("provenance", {})
+        r["commit"] = prov.get("git_commit")
+        r["platform"] = (prov.get("versions") or {}).get("platform")
+    return r
+
+
+def _arms_section(arms, names, bar: float, stress, figures_dir: Path, rel: str) -> list[str]:
+    """Markdown lines for runs shown beside the grid: their competence rows (evaluated at this
+    commit) and learning curves (their training_curve.png, copied beside the page)."""
+    if not arms:
+        return []
+    records = [run_record(Path(a)) for a in arms]
+    rows = []
+    for r in records:
+        row = _run_row(r, names, bar, stress)
+        row["algorithm"] = r["variant"]
+        rows.append({"run": row.pop("algorithm"), "episodes": r.get("episodes"),
+                     "trained at commit": str(r.get("commit"))[:10], **row})
+    md = ["## Runs beside the grid (the paper arm)", "",
+          "Trained on their own (`sictl train --config FILE`), not part of the grid, evaluated on "
+          "the same scenarios and bars at this page's commit. docs/training.md says what each "
+          "configuration is.", "", _md(pd.DataFrame(rows)), ""]
+    for r in records:
+        curve = Path(r["run_dir"]) / "training_curve.png"
+        if curve.exists():
+            name = f"{r['variant']}_training_curve.png"
+            shutil.copyfile(curve, figures_dir / name)
+            md += [f"![learning curve of {r['variant']}]({rel}/{name})", ""]
+    return md
+
+
 def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
                references: list[dict] | None = None, reps: int | None = None,
-               command: str | None = None) -> Path:
+               command: str | None = None, arms: list[Path] = ()) -> Path:
     """Write the results page `out` (Markdown) and its figures (in `<out stem>_figures/` beside
-    it) from the grid's runs; returns the page's path."""
+    it) from the grid's runs, with the training runs `arms` (the paper arm) beside them, each
+    evaluated now and shown with its learning curve; returns the page's path."""
     from sicontrol.experiments.statistics import REPS, score_matrices, write_grid_statistics
     from sicontrol.experiments.training_grid import aggregate, reference_rows, wide_table
 
@@ -135,26 +208,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
             ref_rows.append(_scenario_row(who, name, figures_of(name, r), failed))
     ref_table = pd.DataFrame(ref_rows).sort_values(["scenario", "controller"], kind="stable")
 
-    run_rows = []
-    for r in done:
-        v = verdicts(r, names, bar, stress)
-        test_failed = [f"{n}: {c}" for n in TEST_SCENARIOS for c in v.get(n, [])]
-        stress_failed = [f"{n.split('/', 1)[1]}: {c}" for n in stress for c in v.get(n, [])]
-        hb = figures_of("hard_brake", r)
-        sm = figures_of("signal_matrix", r)
-        run_rows.append({
-            "algorithm": _label(r), "seed": r["seed"], "train wall (s)": r.get("train_wall_s"),
-            "decisions": r.get("decisions"),
-            "hard_brake min gap, mean \\|jerk\\|, RMS 10 Hz": (
-                f"{hb['min_gap']:.2f} m, {hb['mean_abs_jerk']:.3f}, {hb['rms_jerk_10hz']:.3f}"
-                if hb else ""),
-            "signal_matrix reds, crossed %, max stop (m)": (
-                f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}"
-                if sm else ""),
-            "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
-            "competent (stress)": not stress_failed and all(n in v for n in stress),
-            "failed checks": "; ".join(test_failed + stress_failed) or "-"})
+    run_rows = [_run_row(r, names, bar, stress) for r in done]
     runs_table = pd.DataFrame(run_rows)
+    arm_md = _arms_section(arms, names, bar, stress, figures_dir, os.path.relpath(figures_dir, out.parent))
     if not runs_table.empty:
         counts = runs_table.groupby("algorithm", sort=False).agg(
             runs=("seed", "size"), competent_test=("competent (test)", "sum"),
@@ -201,8 +257,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "# Results: what trained agents achieve", "",
         "<!-- generated by sicontrol.experiments.results; edit the generator, not this page -->", "",
         f"Regenerate every table and figure of this page with `{cmd}` from a grid trained by "
-        "`sictl sweep train --algo ddpg sac td3 --seeds 0-9 --workers 2 --name <grid>` "
-        "(each run then evaluated on the test scenarios and on scenarios/stress).", "",
+        "`sictl sweep train --algo ddpg sac td3 --seeds 0-9 --workers 1 --name <grid>` (one run at a "
+        "time, as the wall times below were measured; each run then evaluated on the test "
+        "scenarios and on scenarios/stress).", "",
         f"- page written: {time.strftime('%Y-%m-%d %H:%M:%S')} at commit `{git_commit()}`",
         f"- grid `{grid_dir}`: {len(done)} finished run(s) of {len(results)}; trained at commit(s) "
         f"{', '.join(f'`{c}`' for c in commits)}",
@@ -212,7 +269,8 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "",
         "The shipped recorded data are **simulated** (SUMO drivers, see data/README.md). Earlier "
         "experiments, measured with code this page no longer reflects, are in "
-        "[experiment-log.md](experiment-log.md).", "",
+        "[experiment-log.md](experiment-log.md); the eco-driving comparison (issue 13) is in "
+        "[eco.md](eco.md).", "",
         "## The bars", "",
         "A policy is competent when, deterministically evaluated, every check passes on every test "
         f"scenario ({', '.join(TEST_SCENARIOS)}): no collision, no red violation, shield share "
@@ -248,7 +306,7 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
     ]
     md += [f"![{f}]({rel}/{f})" for f in figs] + ([""] if figs else [])
     md += ["## Figures per metric on the test scenarios: IQM [95 % CI] over seeds", "",
-           _md(wide) if not wide.empty else "(no finished runs)", "",
+           _md(wide) if not wide.empty else "(no finished runs)", ""] + arm_md + [
            f"(This page took {time.perf_counter() - start:.0f} s to regenerate.)", ""]
     write_text(out, "\n".join(md))
     return out

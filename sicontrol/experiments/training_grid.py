@@ -74,7 +74,6 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
     from sicontrol.training.run import load_run_config
 
     config = load_run_config(run_dir)
-    policy = TrainedPolicy(run_dir, config)
     out: dict[str, float] = {}
     sms = summaries(TrainedPolicy(run_dir, config), eval_scenarios())
     for name, sm in sms.items():

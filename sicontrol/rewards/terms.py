@@ -14,7 +14,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat
 from sicontrol.energy import DEFAULT_VEHICLES, car_wheel_power, ev_battery_power, fuel_rate
 from sicontrol.physics import safe_distance, stopping_sight_distance
 from sicontrol.rewards.registry import TermParams, register_term
-from sicontrol.signal import AMBER
+from sicontrol.signal import AMBER, RED
 from sicontrol.simulator import Transition
 
 LeaderChoice = Literal["real", "effective"]
@@ -223,6 +223,26 @@ def desired_speed(tr: Transition, p: DesiredSpeedParams) -> np.ndarray | float:
 def red_violation(tr: Transition, p: NoParams) -> np.ndarray | float:
     """f = -1 in the step the FV crosses the stop line on red (a collision with the virtual vehicle)."""
     return flag(tr.red_violation)
+
+
+class StopShortParams(TermParams):
+    s0: NonNegativeFloat = Field(description="where the FV should stand: this far before the line (m)")
+    scale: PositiveFloat = Field(description="standing this much farther back than s0 costs |f| = 1 (m)")
+    v_stand: PositiveFloat = Field(description="below this speed the FV counts as standing (m/s)")
+    influence_distance: PositiveFloat = Field(description="the signal acts within d_tl <= this (m)")
+
+
+@register_term("stop_short", StopShortParams, bounds=(-1.0, 0.0))
+def stop_short(tr: Transition, p: StopShortParams) -> np.ndarray | float:
+    """At red, standing (v < v_stand) upstream within the influence distance with no vehicle
+    between the FV and the line (gap >= d_tl): f = -min(max(d_tl - s0, 0) / scale, 1); else 0."""
+    s = tr.state
+    # The signal term's log-normal has a flat tail: standing 60 m short earns ~0.003 less than 50 m
+    # short, so nothing pulls a policy that stopped far back up to the line. This term is linear.
+    # d_tl is NaN without a signal, so those compare False.
+    standing = ((s.phase == RED) & (s.fv_v < p.v_stand) & (s.d_tl > p.s0)
+                & (s.d_tl <= p.influence_distance) & (s.gap >= s.d_tl))
+    return masked(standing, lambda d: -np.minimum((d - p.s0) / p.scale, 1.0), s.d_tl)
 
 
 @register_term("shield", NoParams, bounds=(-1.0, 0.0))

@@ -26,24 +26,30 @@ LOG = "validation.csv"
 
 def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: dict[str, float]
                      ) -> tuple[float, int, float]:
-    """(score, failed checks F, jerk J); higher scores are better: score = -(F + J / (1 + J)).
+    """(score, failed checks F, jerk J); higher scores are better: score = -(F + U + J / (1 + J)).
 
     F counts the competence checks (`experiments.competence.checks`, each validation scenario held
     to the bars of the test scenario it varies, the hard-brake variants' comfort bar being bare
     IDM's mean |jerk| on them) that fail over all validation scenarios; J is the mean |jerk| on
-    the hard-brake variants (m/s^3). J / (1 + J) < 1, so a policy that fails fewer checks always
-    wins and, among those failing as many, the smoother one.
+    the hard-brake variants (m/s^3). U = sum over the scenarios whose every case must cross of
+    (share of cases that did not cross) x (that scenario's number of checks): where a policy never
+    reaches the line, the scenario's other checks cannot fail, so without U a policy that stands
+    still fails one check there and beats most that drive. J / (1 + J) < 1, so between equal
+    F + U the smoother policy wins.
     """
     from sicontrol.experiments.competence import checks, figures_of
 
-    failed, jerks = 0, []
+    failed, uncrossed, jerks = 0, 0.0, []
     for name in names:
         f = figures_of(name, metrics)
-        failed += sum(not ok for ok in checks(name, f, comfort_bars.get(name)).values())
+        c = checks(name, f, comfort_bars.get(name))
+        failed += sum(not ok for ok in c.values())
+        if "every case crosses" in c:
+            uncrossed += (1.0 - f["crossed_pct"] / 100.0) * len(c)
         if name in comfort_bars:
             jerks.append(f["mean_abs_jerk"])
     jerk = sum(jerks) / len(jerks) if jerks else 0.0
-    return -(failed + jerk / (1.0 + jerk)), failed, jerk
+    return -(failed + uncrossed + jerk / (1.0 + jerk)), failed, jerk
 
 
 class ModelSelection(BaseCallback):
