@@ -37,7 +37,7 @@ terms:
     weight: 50.0
     params: {}
   # Standing at red short of the line costs linearly (the signal term's log-normal tail is flat
-  # there): policies without it stood a median 15-25 m short (docs/results.md, issue 11).
+  # there): policies without it stood a median 15-25 m short (docs/training.md, issue 11).
   stop_short:
     weight: 3.0
     params: {s0: 2.0, scale: 20.0, v_stand: 1.0, influence_distance: 200.0}

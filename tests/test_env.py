@@ -68,10 +68,25 @@ def test_log_distance_to_the_line_feature():
     base, _ = SignalisedIntersectionEnv("signal_matrix", observation=obs_all | {
         "line_log_distance": False}).reset(options={"case": 8})
     assert base.tolist() == obs[:9].tolist()
-    # 5 m before the line: log(6)/log(201) = 1.7918/5.3033
+    # 5 m before the line: log(6)/log(201) = 1.7918/5.3033; past the line it reads the range
     sim = env.loop.sim
     sim.state.fv_x[:] = -5.0
     assert env.loop.observe()[0, 9] == pytest.approx(1.791759 / 5.303305, rel=1e-6)
+    sim.state.fv_x[:] = 3.0
+    assert env.loop.observe()[0, 9] == pytest.approx(1.0)
+    # without a signal (hard_brake) it reads the range too
+    obs, _ = SignalisedIntersectionEnv("hard_brake", observation=obs_all).reset(seed=0)
+    assert obs[9] == pytest.approx(1.0) and obs[3] == pytest.approx(1.0)
+
+
+def test_shipped_algorithm_files_observe_the_log_distance():
+    from sicontrol.training.config import load_algo_config
+
+    for algo in ("ddpg", "sac", "td3", "ddpg-eco"):
+        spec = load_algo_config(algo).observation
+        assert spec.line_log_distance and spec.size == 10, algo
+    for algo in ("paper-ddpg", "paper-sac"):  # the paper's state, unchanged
+        assert load_algo_config(algo).observation.size == 7, algo
 
 
 def test_collision_terminates_without_shield():

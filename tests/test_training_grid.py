@@ -46,6 +46,9 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     # The results page from this grid: one command, every table, commit, machine, wall times
     page = tmp_path / "docs" / "results.md"
     arm = tasks[0].run_dir  # a training run shown beside the grid, as the paper arm is
+    # 150 decisions draw no learning curve: give it one, to see it copied beside the page
+    curve = b"\x89PNG stand-in"
+    (arm / "training_curve.png").write_bytes(curve)
     r = subprocess.run([sys.executable, "-m", "sicontrol.cli", "sweep", "results",
                         str(tmp_path / "g"), "--out", str(page), "--model", str(arm)],
                        capture_output=True, text=True, timeout=600)
@@ -53,9 +56,8 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     text = page.read_text()
     beside = text[text.index("## Runs beside the grid"):]
     assert f"| {arm.name} | " in beside and f"--model {arm}" in text
-    # its learning curve is copied beside the page where the run drew one (150 decisions: none)
-    assert (tmp_path / "docs" / "results_figures" / f"{arm.name}_training_curve.png").exists() \
-        == (arm / "training_curve.png").exists()
+    assert (tmp_path / "docs" / "results_figures" / f"{arm.name}_training_curve.png").read_bytes() \
+        == curve
     # evaluated afresh, the arm's figures are the grid's for the same run
     res = json.loads((arm / "result.json").read_text())
     row = next(line for line in beside.splitlines() if line.startswith(f"| {arm.name} |"))

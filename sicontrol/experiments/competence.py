@@ -29,7 +29,8 @@ SHIELD_SHARE = 2.0  # % of steps, test scenarios
 SHIELD_SHARE_STRESS = 5.0  # % of steps, stress scenarios
 STOP_SHORT = 5.0  # m: the farthest a FV may stand before the line at red with nothing ahead
 ACCEL_LIMITS = (-4.0, 2.0)  # m/s^2
-IDM_BASELINES = ("idm", "idm:shield=off")  # with the shield (the scenarios') and without
+IDM_BASELINES = ("idm", "idm:shield=off")
+CROSSES = "every case crosses"  # the check's name (model selection's U reads it)  # with the shield (the scenarios') and without
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
 BARS_OF = {"validation/hard_brake_validation": "hard_brake",
            "validation/signal_matrix_validation": "signal_matrix",
@@ -95,7 +96,7 @@ def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bo
         if comfort_bar is not None:
             out["smoother than bare IDM"] = f["mean_abs_jerk"] < comfort_bar
     if has_signal and (name == "signal_matrix" or stress):
-        out["every case crosses"] = f["crossed_pct"] == 100.0
+        out[CROSSES] = f["crossed_pct"] == 100.0
     return {k: bool(v) for k, v in out.items()}
 
 

@@ -120,21 +120,17 @@ def _run_row(r: dict, names, bar: float, stress) -> dict:
 
 def run_record(run: Path) -> dict:
     """A training run's record as a grid's result.json holds it (algorithm, seed, the figures on
-    the test and stress scenarios, measured now by `competence.measure`), with its training wall
-    time, decisions, episodes and commit: for runs shown beside a grid (the paper arm)."""
-    from sicontrol.experiments.competence import measure
-    from sicontrol.training.policy import TrainedPolicy
+    the test and stress scenarios, measured now by `training_grid.run_metrics`), with its training
+    wall time, decisions, episodes and commit: for runs shown beside a grid (the paper arm)."""
+    from sicontrol.experiments.training_grid import run_metrics
+    from sicontrol.training.checkpoint import progress_rows
     from sicontrol.training.run import load_run_config
-    from sicontrol.experiments.training_grid import eval_scenarios
 
     config = load_run_config(run)
-    r = {"algo": config.algo, "seed": config.seed, "variant": run.name, "run_dir": str(run),
-         **_provenance(run), **measure(TrainedPolicy(run, config), eval_scenarios())}
     progress = run / "progress.csv"
-    # a row per finished episode under a header; a run with no finished episode may have neither
-    lines = progress.read_text().splitlines() if progress.exists() else None
-    r["episodes"] = None if lines is None else max(len([x for x in lines if x.strip()]) - 1, 0)
-    return r
+    return {"algo": config.algo, "seed": config.seed, "variant": run.name, "run_dir": str(run),
+            "episodes": progress_rows(progress.read_bytes()) if progress.exists() else None,
+            **_provenance(run), **run_metrics(run, write_eval=False)}
 
 
 def _provenance(run: Path) -> dict:
@@ -163,8 +159,8 @@ def _arms_section(arms, names, bar: float, stress, figures_dir: Path, rel: str) 
     rows = []
     for r in records:
         row = _run_row(r, names, bar, stress)
-        row["algorithm"] = r["variant"]
-        rows.append({"run": row.pop("algorithm"), "episodes": r.get("episodes"),
+        del row["algorithm"]  # the run's name says it
+        rows.append({"run": r["variant"], "episodes": r.get("episodes"),
                      "trained at commit": str(r.get("commit"))[:10], **row})
     md = ["## Runs beside the grid (the paper arm)", "",
           "Trained on their own (`sictl train --config FILE`), not part of the grid, evaluated on "
@@ -210,7 +206,8 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
 
     run_rows = [_run_row(r, names, bar, stress) for r in done]
     runs_table = pd.DataFrame(run_rows)
-    arm_md = _arms_section(arms, names, bar, stress, figures_dir, os.path.relpath(figures_dir, out.parent))
+    rel = os.path.relpath(figures_dir, out.parent)
+    arm_md = _arms_section(arms, names, bar, stress, figures_dir, rel)
     if not runs_table.empty:
         counts = runs_table.groupby("algorithm", sort=False).agg(
             runs=("seed", "size"), competent_test=("competent (test)", "sum"),
@@ -251,7 +248,6 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
 
     commits = sorted({str(r.get("commit")) for r in done}) or ["(no runs)"]
     walls = [r["train_wall_s"] for r in done if r.get("train_wall_s") is not None]
-    rel = os.path.relpath(figures_dir, out.parent)
     cmd = command or "sictl sweep results runs/<grid> --out docs/results.md"
     md = [
         "# Results: what trained agents achieve", "",

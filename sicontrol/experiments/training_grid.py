@@ -64,10 +64,10 @@ def eval_scenarios() -> tuple[str, ...]:
     return TEST_SCENARIOS + stress_scenarios()
 
 
-def run_metrics(run_dir: Path) -> dict[str, float]:
+def run_metrics(run_dir: Path, write_eval: bool = True) -> dict[str, float]:
     """Evaluate a finished run's policy on the evaluation scenarios; the figures per scenario.
 
-    The per-case summaries go to run_dir/eval/<scenario>.csv (the results page reads them)."""
+    With `write_eval`, the per-case summaries go to run_dir/eval/<scenario>.csv (a grid's runs)."""
     from sicontrol.experiments.competence import scenario_metrics, summaries
     from sicontrol.runs import write_csv
     from sicontrol.training.policy import TrainedPolicy
@@ -77,7 +77,8 @@ def run_metrics(run_dir: Path) -> dict[str, float]:
     out: dict[str, float] = {}
     sms = summaries(TrainedPolicy(run_dir, config), eval_scenarios())
     for name, sm in sms.items():
-        write_csv(run_dir / "eval" / f"{name}.csv", sm)
+        if write_eval:
+            write_csv(run_dir / "eval" / f"{name}.csv", sm)
         out.update(scenario_metrics(name, sm, sm.attrs["has_signal"]))
     return out
 

@@ -150,14 +150,15 @@ def read_checkpoint(run_dir: Path) -> dict[str, Any] | None:
         raise InputError(f"incomplete manifest (lacks {', '.join(missing) or 'its counters'})",
                          file=manifest)
     verify_files(target, files, manifest)
-    rows = _data_rows((target / "progress.csv").read_bytes())
+    rows = progress_rows((target / "progress.csv").read_bytes())
     if rows != state["episodes"]:
         raise InputError(f"counts {state['episodes']} episode(s) but the checkpoint's progress.csv "
                          f"has {rows} row(s)", file=manifest)
     return state
 
 
-def _data_rows(progress: bytes) -> int:
+def progress_rows(progress: bytes) -> int:
+    """The episodes a progress.csv's bytes hold: its lines after the header."""
     lines = progress.count(b"\n")
     return max(lines - 1, 0)
 

@@ -33,18 +33,19 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     IDM's mean |jerk| on them) that fail over all validation scenarios; J is the mean |jerk| on
     the hard-brake variants (m/s^3). U = sum over the scenarios whose every case must cross of
     (share of cases that did not cross) x (that scenario's number of checks): where a policy never
-    reaches the line, the scenario's other checks cannot fail, so without U a policy that stands
-    still fails one check there and beats most that drive. J / (1 + J) < 1, so between equal
-    F + U the smoother policy wins.
+    reaches the line it passes most of the scenario's other checks, so without U a policy that
+    stands still fails one or two checks there and beats most that drive. J / (1 + J) < 1, so a
+    policy lower by a whole failed check (F + U lower by 1 or more) always wins; U is fractional,
+    so between two whose F + U differ by less than 1 a smoother one can win.
     """
-    from sicontrol.experiments.competence import checks, figures_of
+    from sicontrol.experiments.competence import CROSSES, checks, figures_of
 
     failed, uncrossed, jerks = 0, 0.0, []
     for name in names:
         f = figures_of(name, metrics)
         c = checks(name, f, comfort_bars.get(name))
         failed += sum(not ok for ok in c.values())
-        if "every case crosses" in c:
+        if CROSSES in c:
             uncrossed += (1.0 - f["crossed_pct"] / 100.0) * len(c)
         if name in comfort_bars:
             jerks.append(f["mean_abs_jerk"])
