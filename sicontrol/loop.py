@@ -9,10 +9,10 @@ case a slot, a classical controller acting every physics step, a trained actor o
 for all cases).
 
 Observation (float32, each scaled to order 1): v / v_limit, dv / v_limit, gap / sensor_range,
-d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle and
-the last applied acceleration / max|a|, and log(1 + d_tl) / log(1 + sensor_range). With no LV in sensor range the gap reads the range and
-dv = 0; with no signal, or once the FV is past the stop line, d_tl reads the range and the light is
-all zeros.
+d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle,
+the last applied acceleration / max|a| and log(1 + d_tl) / log(1 + sensor_range). With no LV in
+sensor range the gap reads the range and dv = 0; with no signal, or once the FV is past the stop
+line, d_tl reads the range and the light is all zeros.
 """
 
 from __future__ import annotations

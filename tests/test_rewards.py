@@ -203,6 +203,10 @@ GOOD = """terms:
   ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}
   collision: {weight: 50, params: {}}
 """
+STOP = """terms:
+  stop_short: {{weight: 3, params: {{s0: 2.0, scale: {scale}, v_stand: {v}, influence_distance: 200.0}}}}
+  collision: {{weight: 50, params: {{}}}}
+"""
 
 
 @pytest.mark.parametrize("text, field, words", [
@@ -211,6 +215,9 @@ GOOD = """terms:
     (GOOD.replace("leader: real", "leader: real, colour: 1"), "terms.ttc.params.colour", "unknown"),
     (GOOD.replace("weight: 1.5", "weight: heavy"), "terms.ttc.weight", "number"),
     (GOOD.replace("leader: real", "leader: nearest"), "terms.ttc.params.leader", "real"),
+    (STOP.format(scale="-1.0", v=1.0), "terms.stop_short.params.scale", "greater than 0"),
+    (STOP.format(scale=".nan", v=1.0), "terms.stop_short.params.scale", "finite"),
+    (STOP.format(scale="20.0", v=0.0), "terms.stop_short.params.v_stand", "greater than 0"),
 ])
 def test_bad_rewards_files(tmp_path, cli, text, field, words):
     p = tmp_path / "r.yaml"

@@ -29,8 +29,8 @@ SHIELD_SHARE = 2.0  # % of steps, test scenarios
 SHIELD_SHARE_STRESS = 5.0  # % of steps, stress scenarios
 STOP_SHORT = 5.0  # m: the farthest a FV may stand before the line at red with nothing ahead
 ACCEL_LIMITS = (-4.0, 2.0)  # m/s^2
-IDM_BASELINES = ("idm", "idm:shield=off")
-CROSSES = "every case crosses"  # the check's name (model selection's U reads it)  # with the shield (the scenarios') and without
+IDM_BASELINES = ("idm", "idm:shield=off")  # with the shield (the scenarios') and without
+CROSSES = "every case crosses"  # the check's name (model selection's U reads it)
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
 BARS_OF = {"validation/hard_brake_validation": "hard_brake",
            "validation/signal_matrix_validation": "signal_matrix",
