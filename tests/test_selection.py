@@ -42,9 +42,10 @@ def test_validation_score_by_hand():
          "max_accel": 2.0, "mean_abs_jerk": 0.3, "rms_jerk_10hz": 1.0}
     metrics = {f"validation/hard_brake_validation/{k}": v for k, v in f.items()}
     # fails: a red violation, min gap < 1.5 m, not smoother than the bar 0.2: F = 3; J = 0.3
-    score, failed, jerk = validation_score(metrics, ["validation/hard_brake_validation"],
-                                           {"validation/hard_brake_validation": 0.2})
-    assert (failed, jerk) == (3, 0.3) and score == pytest.approx(-(3 + 0.3 / 1.3))
+    v = validation_score(metrics, ["validation/hard_brake_validation"],
+                         {"validation/hard_brake_validation": 0.2})
+    assert (v.failed, v.uncrossed, v.jerk) == (3, 0.0, 0.3) and v.score == -3
+    assert v.key == (-3, -0.3)
 
 
 def test_a_policy_that_stands_still_does_not_beat_one_that_drives():
@@ -67,12 +68,50 @@ def test_a_policy_that_stands_still_does_not_beat_one_that_drives():
     still = validation_score(metrics(0.0, 0.0, 0.04), names, bars)
     # driving: every case crosses, stands 5.5 m short, a little rougher than the bar
     drives = validation_score(metrics(100.0, 5.5, 0.13), names, bars)
-    assert still[1] == 1 and drives[1] == 2
-    assert still[0] == pytest.approx(-(1 + 5 * 1.0 + 0.04 / 1.04))  # 5 checks on signal_matrix
-    assert drives[0] == pytest.approx(-(2 + 0.13 / 1.13)) and drives[0] > still[0]
+    assert still.failed == 1 and drives.failed == 2
+    assert still.score == pytest.approx(-(1 + 5 * 1.0))  # 5 checks on signal_matrix
+    assert drives.score == -2 and drives.key > still.key
     # a share left short counts in proportion: 1 case in 4 -> U = 5/4
     quarter = validation_score(metrics(75.0, 2.0, 0.10), names, bars)
-    assert quarter[1] == 1 and quarter[0] == pytest.approx(-(1 + 1.25 + 0.10 / 1.10))
+    assert quarter.failed == 1 and quarter.score == pytest.approx(-(1 + 1.25))
+
+
+def test_jerk_only_breaks_ties_of_failed_checks_and_cases_left_short():
+    """Lexicographic: a smoother policy never beats one with a smaller F + U, however small the
+    difference (1 case of 44 left short: U = 5/44), and wins only at equal F + U."""
+    names = ["validation/signal_matrix_validation", "validation/hard_brake_validation"]
+    sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 500.0,
+          "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.1,
+          "max_stop_distance": 2.0}
+    hb = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0, "max_decel": 3.0,
+          "max_accel": 1.0, "rms_jerk_10hz": 0.5}
+    bars = {names[1]: 0.11}
+
+    def v(crossed_pct, hb_jerk):
+        m = {f"{names[0]}/{k}": x for k, x in (sm | {"crossed_pct": crossed_pct}).items()}
+        return validation_score(m | {f"{names[1]}/{k}": x for k, x in
+                                     (hb | {"mean_abs_jerk": hb_jerk}).items()}, names, bars)
+    # both fail "smoother than bare IDM"; one leaves 1 of 44 cases short but is much smoother
+    rough_all_cross, smooth_one_short = v(100.0, 5.0), v(100.0 * 43 / 44, 0.2)
+    assert smooth_one_short.uncrossed == pytest.approx(5 / 44)
+    assert rough_all_cross.key > smooth_one_short.key
+    assert v(100.0, 0.2).key > rough_all_cross.key  # equal F + U: the smoother wins
+
+
+def test_best_state_of_an_older_run_is_read_on_the_new_order(tmp_path):
+    """best/state.json of a run trained before the order became lexicographic stored
+    score = -(F + U + J/(1 + J)); resumed, its policy competes by (-(F + U), -J)."""
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.selection import BEST_STATE, ModelSelection
+    from types import SimpleNamespace
+
+    (tmp_path / "best").mkdir()
+    (tmp_path / BEST_STATE).write_text(json.dumps(
+        {"score": -(2 + 0.25 / 1.25), "failed_checks": 2, "jerk": 0.25, "num_timesteps": 5000}))
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    sel.model = SimpleNamespace(num_timesteps=5000)
+    sel.on_training_start({}, {})
+    assert sel.best_key == (pytest.approx(-2), -0.25)
 
 
 def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
@@ -85,8 +124,14 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
     log = pd.read_csv(run / "validation.csv")
     assert log["timesteps"].tolist() == [100, 200, 300]
     best = json.loads((run / "best" / "state.json").read_text())
-    assert best["score"] == pytest.approx(log["score"].max())
-    assert best["num_timesteps"] == int(log.loc[log["score"].idxmax(), "timesteps"])
+    assert list(log.columns) == ["timesteps", "score", "failed_checks", "uncrossed",
+                                 "hard_brake_jerk", "best", "failed"]
+    # the kept policy: the first of the highest score, and of those the lowest jerk
+    top = log[log["score"] == log["score"].max()]
+    top = top[top["hard_brake_jerk"] == top["hard_brake_jerk"].min()]
+    assert best["num_timesteps"] == int(top["timesteps"].iloc[0])
+    assert best["score"] == log["score"].max() and best["jerk"] == top["hard_brake_jerk"].iloc[0]
+    assert log["score"].equals(-(log["failed_checks"] + log["uncrossed"]))
     assert (run / "model.zip").read_bytes() == (run / "best" / "model.zip").read_bytes()
     # Without selection model.zip is the last policy, as the final checkpoint
     cfg.write_text(SMALL.format(algo="ddpg", steps=300, extra=EXTRA["ddpg"]) + "selection: null\n")
@@ -120,3 +165,18 @@ def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp
     sel.model = SimpleNamespace(num_timesteps=10_003)  # resumed mid-interval (n_envs > 1)
     sel.on_training_start({}, {})
     assert sel.last == 10_000
+
+
+def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.selection import LOG, ModelSelection
+
+    (tmp_path / LOG).write_text("timesteps,score,failed_checks,hard_brake_jerk,best,failed\r\n"
+                                "2500,-2.2,2,0.3,1,-\r\n")
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    sel._log({"timesteps": 5000, "score": -1.0, "failed_checks": 1, "uncrossed": 0.0,
+              "hard_brake_jerk": 0.2, "best": 1, "failed": "-"})
+    log = pd.read_csv(tmp_path / LOG)
+    assert list(log.columns) == ["timesteps", "score", "failed_checks", "uncrossed",
+                                 "hard_brake_jerk", "best", "failed"]
+    assert log["timesteps"].tolist() == [2500, 5000] and np.isnan(log["uncrossed"][0])

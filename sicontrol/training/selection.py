@@ -12,6 +12,7 @@ import csv
 import json
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -24,9 +25,28 @@ CANDIDATE = "best/candidate.zip"
 LOG = "validation.csv"
 
 
+class ValidationScore(NamedTuple):
+    """A policy's validation result: F failed checks, U the weighted share of cases left short of
+    the line, J the mean |jerk| on the hard-brake variants (m/s^3)."""
+
+    failed: int
+    uncrossed: float
+    jerk: float
+
+    @property
+    def score(self) -> float:
+        """-(F + U): the primary criterion, higher is better."""
+        return -(self.failed + self.uncrossed)
+
+    @property
+    def key(self) -> tuple[float, float]:
+        """The order of policies, higher is better: by score, then by lower J."""
+        return (self.score, -self.jerk)
+
+
 def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: dict[str, float]
-                     ) -> tuple[float, int, float]:
-    """(score, failed checks F, jerk J); higher scores are better: score = -(F + U + J / (1 + J)).
+                     ) -> ValidationScore:
+    """F, U and J of a policy's validation figures; policies are ordered by (-(F + U), -J).
 
     F counts the competence checks (`experiments.competence.checks`, each validation scenario held
     to the bars of the test scenario it varies, the hard-brake variants' comfort bar being bare
@@ -34,9 +54,8 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     the hard-brake variants (m/s^3). U = sum over the scenarios whose every case must cross of
     (share of cases that did not cross) x (that scenario's number of checks): where a policy never
     reaches the line it passes most of the scenario's other checks, so without U a policy that
-    stands still fails one or two checks there and beats most that drive. J / (1 + J) < 1, so a
-    policy lower by a whole failed check (F + U lower by 1 or more) always wins; U is fractional,
-    so between two whose F + U differ by less than 1 a smoother one can win.
+    stands still fails one or two checks there and beats most that drive. J only breaks ties of
+    F + U (lexicographic): comfort never buys a failed check or a case left short.
     """
     from sicontrol.experiments.competence import CROSSES, checks, figures_of
 
@@ -50,7 +69,16 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
         if name in comfort_bars:
             jerks.append(f["mean_abs_jerk"])
     jerk = sum(jerks) / len(jerks) if jerks else 0.0
-    return -(failed + uncrossed + jerk / (1.0 + jerk)), failed, jerk
+    return ValidationScore(failed, uncrossed, jerk)
+
+
+def _state_key(state: dict) -> tuple[float, float]:
+    """The order key of the best policy recorded in best/state.json. Runs trained before the order
+    became lexicographic stored score = -(F + U + J/(1 + J)) and no U; their J part is taken off."""
+    score, jerk = state["score"], state["jerk"]
+    if "uncrossed" not in state:
+        score += jerk / (1.0 + jerk)
+    return (score, -jerk)
 
 
 class ModelSelection(BaseCallback):
@@ -66,14 +94,14 @@ class ModelSelection(BaseCallback):
         self.every = config.selection.every
         self.comfort_names = [n for n in self.names if BARS_OF.get(n, n) == COMFORT_SCENARIO]
         self.comfort_bars: dict[str, float] | None = None
-        self.best_score = float("-inf")
+        self.best_key: tuple[float, float] = (float("-inf"), float("-inf"))
         self.last = 0  # the grid point (a multiple of every) of the last evaluation
         self.evaluated_at: int | None = None  # the decision count it ran at
 
     def _on_training_start(self) -> None:
         state = self.run_dir / BEST_STATE
         if state.exists():
-            self.best_score = json.loads(state.read_text())["score"]
+            self.best_key = _state_key(json.loads(state.read_text()))
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
@@ -107,8 +135,8 @@ class ModelSelection(BaseCallback):
             self.comfort_bars = {n: figures_of(n, bare)["mean_abs_jerk"] for n in self.comfort_names}
         return self.comfort_bars
 
-    def evaluate(self) -> float:
-        """Evaluate the current policy; keep it if it beats the best so far. Returns its score."""
+    def evaluate(self) -> ValidationScore:
+        """Evaluate the current policy; keep it if it beats the best so far."""
         from sicontrol.experiments.competence import checks, figures_of, measure
         from sicontrol.training.policy import TrainedPolicy
 
@@ -119,28 +147,41 @@ class ModelSelection(BaseCallback):
         policy = TrainedPolicy(self.run_dir, self.config, model_path=candidate)
         metrics = measure(policy, self.names)
         bars = self._bars()
-        score, failed, jerk = validation_score(metrics, self.names, bars)
-        best = score > self.best_score
+        result = validation_score(metrics, self.names, bars)
+        best = result.key > self.best_key
         if best:
             os.replace(candidate, self.run_dir / BEST)
-            self.best_score = score
+            self.best_key = result.key
             write_text(self.run_dir / BEST_STATE, json.dumps(
-                {"score": score, "failed_checks": failed, "jerk": jerk,
+                {"score": result.score, "failed_checks": result.failed,
+                 "uncrossed": result.uncrossed, "jerk": result.jerk,
                  "num_timesteps": self.num_timesteps}))
         else:
             candidate.unlink(missing_ok=True)
         fails = "; ".join(f"{n}: {c}" for n in self.names
                           for c, ok in checks(n, figures_of(n, metrics), bars.get(n)).items() if not ok)
-        self._log({"timesteps": self.num_timesteps, "score": score,
-                   "failed_checks": failed, "hard_brake_jerk": jerk, "best": int(best),
-                   "failed": fails or "-"})
-        return score
+        self._log({"timesteps": self.num_timesteps, "score": result.score,
+                   "failed_checks": result.failed, "uncrossed": result.uncrossed,
+                   "hard_brake_jerk": result.jerk, "best": int(best), "failed": fails or "-"})
+        return result
 
     def _log(self, row: dict) -> None:
         path = self.run_dir / LOG
+        fields = list(row)
+        if path.exists():
+            with open(path, newline="") as f:
+                header = next(csv.reader(f), [])
+            if header != fields:  # a run resumed from an older version: its rows get the new columns
+                with open(path, newline="") as f:
+                    rows = list(csv.DictReader(f))
+                with open(path, "w", newline="") as f:
+                    w = csv.DictWriter(f, fieldnames=fields, restval="", extrasaction="ignore",
+                                       lineterminator="\n")
+                    w.writeheader()
+                    w.writerows(rows)
         new = not path.exists()
         with open(path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
+            w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
             if new:
                 w.writeheader()
             w.writerow(row)
