@@ -449,8 +449,21 @@ def git_commit(start: Path | None = None) -> str | None:
         return None
 
 
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo where there is one). Training is deterministic on one
+    machine but not across CPUs: BLAS kernels differ by CPU and round differently."""
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return cpu or "unknown CPU"
+
+
 def package_versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    out = {"python": sys.version.split()[0], "platform": platform.platform(), "cpu": cpu_model()}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)

@@ -77,6 +77,8 @@ def test_eval_writes_results_and_never_overwrites(cli, tmp_path):
     config = yaml.safe_load((out / "config.yaml").read_text())
     assert config["scenario"]["grid"] == {"follower.speed": [8, 10]}
     assert config["controller"] == "idm" and "versions" in config["provenance"]
+    from sicontrol.runs import cpu_model
+    assert config["provenance"]["versions"]["cpu"] == cpu_model() != ""
     assert (out / "plots" / "case_000.png").stat().st_size > 1000
     assert "2 case(s): 0 collision(s)" in r.stdout
     again = cli("eval", "--scenario", str(p), "--out", str(out))

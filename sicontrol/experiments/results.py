@@ -24,7 +24,7 @@ from sicontrol.experiments.competence import (COMFORT_SCENARIO, IDM_BASELINES, M
                                               SHIELD_SHARE, SHIELD_SHARE_STRESS, STOP_SHORT,
                                               TEST_SCENARIOS, checks, figures_of, stress_scenarios)
 from sicontrol.inputs import InputError
-from sicontrol.runs import git_commit, write_csv, write_text
+from sicontrol.runs import cpu_model, git_commit, write_csv, write_text
 
 FINISHED = ("finished", "skipped (finished)")
 
@@ -43,15 +43,7 @@ def load_grid(grid_dir: Path) -> list[dict]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{platform.node()}: {cpu or 'unknown CPU'}, {os.cpu_count()} cores, {platform.platform()}"
+    return f"{platform.node()}: {cpu_model()}, {os.cpu_count()} cores, {platform.platform()}"
 
 
 def _label(r: dict) -> str:
