@@ -19,15 +19,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
-from pydantic import Field, PositiveFloat
+from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from sicontrol.inputs import StrictModel
 from sicontrol.signal import AMBER, GREEN, RED
 from sicontrol.simulator import Simulator, Transition
 
 OBS_BOUND = 2.0
+STOP_ROOM = 0.5  # m: the least room to the margin the stop-deceleration feature divides by
 
 # A reward maps a batch transition to named (N,) arrays: 'reward' (the composite) and any parts.
 RewardFn = Callable[[Transition], dict[str, np.ndarray]]
@@ -42,10 +44,15 @@ class ObservationSpec(StrictModel):
     line_log_distance: bool = Field(
         False, description="add the distance to the stop line on a log scale, which resolves the "
         "last metres before the line")
+    line_stop_decel: Optional[NonNegativeFloat] = Field(
+        None, description="add the constant deceleration that stops the FV this many metres "
+        "before the line, v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2 (margin in m; "
+        "null: off)")
 
     @property
     def size(self) -> int:
-        return 7 + int(self.spat) + int(self.previous_acceleration) + int(self.line_log_distance)
+        return (7 + int(self.spat) + int(self.previous_acceleration) + int(self.line_log_distance)
+                + int(self.line_stop_decel is not None))
 
 
 def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
@@ -73,6 +80,13 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
     if spec.line_log_distance:
         # d_tl / range gives the 5 m before the line 0.025 of the span; this gives them 0.34.
         obs[:, j] = np.log1p(obs[:, 3] * rng) / np.log1p(rng)
+        j += 1
+    if spec.line_stop_decel is not None:
+        # The deceleration a stop at the margin needs, which a policy otherwise has to compute
+        # from v and d_tl; 0 where no line is in range (d_tl read as the range there).
+        room = np.maximum(obs[:, 3] * rng - spec.line_stop_decel, STOP_ROOM)
+        need = np.where(obs[:, 3] < 1.0, s.fv_v * s.fv_v / (2.0 * room), 0.0)
+        obs[:, j] = need / np.abs(c.a_min)
     np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
     return obs.astype(np.float32)
 

@@ -131,3 +131,28 @@ def test_change_actions():
     for expected in (0.5, 1.0, 1.5):
         _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
         assert info["accel"] == pytest.approx(expected)
+
+
+def test_stop_deceleration_feature():
+    """v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2; 0 with no line in range."""
+    obs_all = {"spat": True, "previous_acceleration": True, "line_log_distance": True,
+               "line_stop_decel": 2.0}
+    env = SignalisedIntersectionEnv("signal_matrix", observation=obs_all)
+    obs, _ = env.reset(options={"case": 8})  # 350 m out: no line in range
+    assert obs.shape == (11,) and obs[10] == 0.0
+    sim = env.loop.sim
+    # 12 m/s, 20 m before the line: 144 / (2 * 18) = 4 m/s^2 = |a_min| -> 1
+    sim.state.fv_x[:], sim.state.fv_v[:] = -20.0, 12.0
+    assert env.loop.observe()[0, 10] == pytest.approx(1.0)
+    # 3 m/s, 6 m before: 9 / 8 / 4
+    sim.state.fv_x[:], sim.state.fv_v[:] = -6.0, 3.0
+    assert env.loop.observe()[0, 10] == pytest.approx(9 / 8 / 4)
+    # inside the margin the room is 0.5 m: 1 m/s, 1 m before: 1 / 1 / 4; fast there: capped at 2
+    sim.state.fv_x[:], sim.state.fv_v[:] = -1.0, 1.0
+    assert env.loop.observe()[0, 10] == pytest.approx(0.25)
+    sim.state.fv_v[:] = 10.0
+    assert env.loop.observe()[0, 10] == pytest.approx(2.0)
+    sim.state.fv_x[:] = 3.0  # past the line
+    assert env.loop.observe()[0, 10] == 0.0
+    obs, _ = SignalisedIntersectionEnv("hard_brake", observation=obs_all).reset(seed=0)
+    assert obs[10] == 0.0  # no signal

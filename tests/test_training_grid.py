@@ -67,6 +67,8 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
                  "P(X > Y)", "stress/cut_in", "profiles.png"):
         assert part in text, part
     assert (tmp_path / "docs" / "results_figures" / "profiles.png").exists()
+    from sicontrol.runs import cpu_model
+    assert f"- trained on: {cpu_model()}. Training is deterministic" in text  # from the runs
     assert "| ddpg-small | 2 | 0 | 0 |" in text  # 2 runs of 150 decisions: neither competent
     r = subprocess.run([sys.executable, "-m", "sicontrol.cli", "sweep", "results",
                         str(tmp_path / "nothing"), "--out", str(page)], capture_output=True,

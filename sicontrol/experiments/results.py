@@ -46,6 +46,18 @@ def machine() -> str:
     return f"{platform.node()}: {cpu_model()}, {os.cpu_count()} cores, {platform.platform()}"
 
 
+def _training_cpus(done: list[dict]) -> list[str]:
+    """The CPU models the runs were trained on, from their provenance (older runs lack it)."""
+    cpus = set()
+    for r in done:
+        try:
+            cfg = yaml.safe_load((Path(r["run_dir"]) / "config.yaml").read_text())
+            cpus.add(cfg["provenance"]["versions"].get("cpu", "not recorded"))
+        except (OSError, KeyError, TypeError, yaml.YAMLError):
+            cpus.add("not recorded")
+    return sorted(cpus)
+
+
 def _label(r: dict) -> str:
     v = r.get("variant", "default")
     return r["algo"] + ("" if v in ("default", "reference") else f"-{v}")
@@ -252,6 +264,10 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"- grid `{grid_dir}`: {len(done)} finished run(s) of {len(results)}; trained at commit(s) "
         f"{', '.join(f'`{c}`' for c in commits)}",
         f"- machine (this page): {machine()}",
+        f"- trained on: {', '.join(_training_cpus(done)) or '(no runs)'}. Training is deterministic "
+        "on one machine (the same commit, seed and CPU give the same policy bit for bit); on "
+        "another CPU the BLAS kernels round differently and a seed trains to another policy, so "
+        "compare the counts and intervals below, not one seed's row.",
         "- training wall time per run: " + (f"median {np.median(walls):.0f} s, max {max(walls):.0f} s, "
                                             f"total {sum(walls):.0f} s" if walls else "(no runs)"),
         "",
