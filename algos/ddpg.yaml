@@ -11,6 +11,10 @@ decision_interval: 0.4
 total_timesteps: 20000
 seed: 0
 checkpoint_every: 10000
+# Validate every 1,250 decisions (default 2,500): validation failures swing by 1-6 checks between
+# evaluations 2,500 decisions apart (docs/training.md "Model selection"); the finer grid contains
+# the coarser one, so the kept policy scores at least as well on validation.
+selection: {every: 1250}
 reward_scale: 0.1
 # Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
 # acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).

@@ -34,6 +34,10 @@ def test_validation_scenarios_are_disjoint_from_training_and_testing():
     hb = [c.scenario.leader for c in expand_cases(load_scenario("validation/hard_brake_validation"))]
     test_hb = load_scenario("hard_brake").leader
     assert all(l.segments != test_hb.segments or l.initial_speed != test_hb.initial_speed for l in hb)
+    ou_val, ou_test, ou_train = (load_scenario(n) for n in ("validation/ou_validation", "ou_leader",
+                                                            "ou_training"))
+    assert ou_val.seed not in (ou_test.seed, ou_train.seed)  # other OU leaders
+    assert not set(ou_val.grid["signal.offset"]) & set(ou_test.grid["signal.offset"])
     assert not set(VALIDATION_SCENARIOS) & set(TEST_SCENARIOS + stress_scenarios())
 
 
@@ -149,7 +153,7 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
 
 def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp_path):
     """Resumed from decision 10,000 of a run killed at 13,000, the selection drops the rows logged
-    after 10,000 and next evaluates at 12,500, as the uninterrupted run did (every = 2,500)."""
+    after 10,000 and next evaluates at 11,250, as the uninterrupted run did (every = 1,250)."""
     from types import SimpleNamespace
 
     from sicontrol.training.config import load_algo_config
@@ -161,7 +165,7 @@ def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp
     sel.model = SimpleNamespace(num_timesteps=10_000)
     sel.on_training_start({}, {})
     assert (tmp_path / LOG).read_text() == "timesteps,score\n2500,-3\n5000,-2\n7500,-2\n10000,-1\n"
-    assert sel.last == 10_000 and sel.every == 2500
+    assert sel.last == 10_000 and sel.every == 1250
     sel.model = SimpleNamespace(num_timesteps=10_003)  # resumed mid-interval (n_envs > 1)
     sel.on_training_start({}, {})
     assert sel.last == 10_000

@@ -34,7 +34,8 @@ CROSSES = "every case crosses"  # the check's name (model selection's U reads it
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
 BARS_OF = {"validation/hard_brake_validation": "hard_brake",
            "validation/signal_matrix_validation": "signal_matrix",
-           "validation/pairs_validation": "pairs_test"}
+           "validation/pairs_validation": "pairs_test",
+           "validation/ou_validation": "ou_leader"}
 
 
 def stress_scenarios() -> tuple[str, ...]:

@@ -68,7 +68,7 @@ class TrainingLimits(StrictModel):
 
 
 VALIDATION_SCENARIOS = ("validation/pairs_validation", "validation/signal_matrix_validation",
-                        "validation/hard_brake_validation")
+                        "validation/hard_brake_validation", "validation/ou_validation")
 
 
 class Selection(StrictModel):
