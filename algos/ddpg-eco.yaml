@@ -13,6 +13,7 @@ decision_interval: 0.4
 total_timesteps: 20000
 seed: 0
 checkpoint_every: 10000
+selection: {every: 1250}  # as algos/ddpg.yaml
 reward_scale: 0.1
 # Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
 # acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).

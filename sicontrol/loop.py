@@ -46,8 +46,8 @@ class ObservationSpec(StrictModel):
         "last metres before the line")
     line_stop_decel: Optional[NonNegativeFloat] = Field(
         None, description="add the constant deceleration that stops the FV this many metres "
-        "before the line, v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2 (margin in m; "
-        "null: off)")
+        "before the line, v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2, 0 where no line "
+        "is within the sensor range (margin in m; null: off)")
 
     @property
     def size(self) -> int:
@@ -87,6 +87,8 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
         room = np.maximum(obs[:, 3] * rng - spec.line_stop_decel, STOP_ROOM)
         need = np.where(obs[:, 3] < 1.0, s.fv_v * s.fv_v / (2.0 * room), 0.0)
         obs[:, j] = need / np.abs(c.a_min)
+        j += 1
+    assert j == spec.size
     np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
     return obs.astype(np.float32)
 

@@ -156,3 +156,13 @@ def test_stop_deceleration_feature():
     assert env.loop.observe()[0, 10] == 0.0
     obs, _ = SignalisedIntersectionEnv("hard_brake", observation=obs_all).reset(seed=0)
     assert obs[10] == 0.0  # no signal
+
+
+def test_stop_deceleration_feature_alone_follows_the_paper_state():
+    env = SignalisedIntersectionEnv("signal_matrix", observation={"line_stop_decel": 0.0})
+    env.reset(options={"case": 8})
+    sim = env.loop.sim
+    sim.state.fv_x[:], sim.state.fv_v[:] = -10.0, 4.0  # margin 0: 16 / 20 / 4
+    obs = env.loop.observe()
+    assert obs.shape == (1, 8) and obs[0, 7] == pytest.approx(0.2)
+    assert obs[0, 3] == pytest.approx(10 / 200)  # the paper's d_tl / R, unchanged

@@ -38,6 +38,7 @@ def test_validation_scenarios_are_disjoint_from_training_and_testing():
                                                             "ou_training"))
     assert ou_val.seed not in (ou_test.seed, ou_train.seed)  # other OU leaders
     assert not set(ou_val.grid["signal.offset"]) & set(ou_test.grid["signal.offset"])
+    assert not set(ou_val.grid["leader.initial_speed"]) & set(ou_test.grid["leader.initial_speed"])
     assert not set(VALIDATION_SCENARIOS) & set(TEST_SCENARIOS + stress_scenarios())
 
 
@@ -95,27 +96,15 @@ def test_jerk_only_breaks_ties_of_failed_checks_and_cases_left_short():
         m = {f"{names[0]}/{k}": x for k, x in (sm | {"crossed_pct": crossed_pct}).items()}
         return validation_score(m | {f"{names[1]}/{k}": x for k, x in
                                      (hb | {"mean_abs_jerk": hb_jerk}).items()}, names, bars)
-    # both fail "smoother than bare IDM"; one leaves 1 of 44 cases short but is much smoother
-    rough_all_cross, smooth_one_short = v(100.0, 5.0), v(100.0 * 43 / 44, 0.2)
-    assert smooth_one_short.uncrossed == pytest.approx(5 / 44)
-    assert rough_all_cross.key > smooth_one_short.key
-    assert v(100.0, 0.2).key > rough_all_cross.key  # equal F + U: the smoother wins
-
-
-def test_best_state_of_an_older_run_is_read_on_the_new_order(tmp_path):
-    """best/state.json of a run trained before the order became lexicographic stored
-    score = -(F + U + J/(1 + J)); resumed, its policy competes by (-(F + U), -J)."""
-    from sicontrol.training.config import load_algo_config
-    from sicontrol.training.selection import BEST_STATE, ModelSelection
-    from types import SimpleNamespace
-
-    (tmp_path / "best").mkdir()
-    (tmp_path / BEST_STATE).write_text(json.dumps(
-        {"score": -(2 + 0.25 / 1.25), "failed_checks": 2, "jerk": 0.25, "num_timesteps": 5000}))
-    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
-    sel.model = SimpleNamespace(num_timesteps=5000)
-    sel.on_training_start({}, {})
-    assert sel.best_key == (pytest.approx(-2), -0.25)
+    # Both fail "every case crosses" and "smoother than bare IDM" (F = 2 each); A leaves 1 of
+    # the 44 cases short and is rough, B leaves 2 short and is smooth. The older score
+    # -(F + U + J/(1 + J)) preferred B (-2.394 against -2.947); the order prefers A.
+    a, b = v(100.0 * 43 / 44, 5.0), v(100.0 * 42 / 44, 0.2)
+    assert (a.failed, b.failed) == (2, 2)
+    assert a.uncrossed == pytest.approx(5 / 44) and b.uncrossed == pytest.approx(10 / 44)
+    assert -(b.failed + b.uncrossed + 0.2 / 1.2) > -(a.failed + a.uncrossed + 5 / 6)
+    assert a.key > b.key
+    assert v(100.0 * 43 / 44, 0.2).key > a.key  # equal F + U: the smoother wins
 
 
 def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
@@ -137,6 +126,19 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
     assert best["score"] == log["score"].max() and best["jerk"] == top["hard_brake_jerk"].iloc[0]
     assert log["score"].equals(-(log["failed_checks"] + log["uncrossed"]))
     assert (run / "model.zip").read_bytes() == (run / "best" / "model.zip").read_bytes()
+    # Resumed from before the lexicographic order (state.json without U, its score mixing J in:
+    # here a misleading perfect 0), the best policy is evaluated again and competes on its key.
+    from types import SimpleNamespace
+
+    from sicontrol.training.run import load_run_config
+    from sicontrol.training.selection import BEST_STATE, ModelSelection
+
+    (run / BEST_STATE).write_text(json.dumps({"score": 0.0, "failed_checks": 0, "jerk": 0.0,
+                                              "num_timesteps": best["num_timesteps"]}))
+    sel = ModelSelection(run, load_run_config(run))
+    sel.model = SimpleNamespace(num_timesteps=300)
+    sel.on_training_start({}, {})
+    assert sel.best_key == (best["score"], -best["jerk"])
     # Without selection model.zip is the last policy, as the final checkpoint
     cfg.write_text(SMALL.format(algo="ddpg", steps=300, extra=EXTRA["ddpg"]) + "selection: null\n")
     assert train(cli, tmp_path, cfg, "last").returncode == 0
@@ -180,7 +182,7 @@ def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
     sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
     sel._log({"timesteps": 5000, "score": -1.0, "failed_checks": 1, "uncrossed": 0.0,
               "hard_brake_jerk": 0.2, "best": 1, "failed": "-"})
-    log = pd.read_csv(tmp_path / LOG)
-    assert list(log.columns) == ["timesteps", "score", "failed_checks", "uncrossed",
-                                 "hard_brake_jerk", "best", "failed"]
-    assert log["timesteps"].tolist() == [2500, 5000] and np.isnan(log["uncrossed"][0])
+    assert (tmp_path / LOG).read_bytes() == (
+        b"timesteps,score,failed_checks,uncrossed,hard_brake_jerk,best,failed\n"
+        b"2500,-2.2,2,,0.3,1,-\n"
+        b"5000,-1.0,1,0.0,0.2,1,-\n")

@@ -48,14 +48,7 @@ def machine() -> str:
 
 def _training_cpus(done: list[dict]) -> list[str]:
     """The CPU models the runs were trained on, from their provenance (older runs lack it)."""
-    cpus = set()
-    for r in done:
-        try:
-            cfg = yaml.safe_load((Path(r["run_dir"]) / "config.yaml").read_text())
-            cpus.add(cfg["provenance"]["versions"].get("cpu", "not recorded"))
-        except (OSError, KeyError, TypeError, yaml.YAMLError):
-            cpus.add("not recorded")
-    return sorted(cpus)
+    return sorted({r.get("cpu", "not recorded") for r in done})
 
 
 def _label(r: dict) -> str:
@@ -151,6 +144,8 @@ def _provenance(run: Path) -> dict:
         prov = (yaml.safe_load(cfg.read_text()) or {}).get("provenance", {})
         r["commit"] = prov.get("git_commit")
         r["platform"] = (prov.get("versions") or {}).get("platform")
+        # the first session's CPU (a run resumed elsewhere records no other)
+        r["cpu"] = (prov.get("versions") or {}).get("cpu", "not recorded")
     return r
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import csv
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -25,9 +25,10 @@ CANDIDATE = "best/candidate.zip"
 LOG = "validation.csv"
 
 
-class ValidationScore(NamedTuple):
+@dataclass(frozen=True)
+class ValidationScore:
     """A policy's validation result: F failed checks, U the weighted share of cases left short of
-    the line, J the mean |jerk| on the hard-brake variants (m/s^3)."""
+    the line, J the mean |jerk| on the hard-brake variants (m/s^3). Compare policies by `key`."""
 
     failed: int
     uncrossed: float
@@ -36,7 +37,7 @@ class ValidationScore(NamedTuple):
     @property
     def score(self) -> float:
         """-(F + U): the primary criterion, higher is better."""
-        return -(self.failed + self.uncrossed)
+        return 0.0 - (self.failed + self.uncrossed)  # 0.0 - x: a perfect policy scores 0, not -0
 
     @property
     def key(self) -> tuple[float, float]:
@@ -72,13 +73,15 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     return ValidationScore(failed, uncrossed, jerk)
 
 
-def _state_key(state: dict) -> tuple[float, float]:
-    """The order key of the best policy recorded in best/state.json. Runs trained before the order
-    became lexicographic stored score = -(F + U + J/(1 + J)) and no U; their J part is taken off."""
-    score, jerk = state["score"], state["jerk"]
-    if "uncrossed" not in state:
-        score += jerk / (1.0 + jerk)
-    return (score, -jerk)
+def _write_rows(path: Path, fields: list[str], rows: list[dict]) -> None:
+    """Replace the log atomically (a missing column empty, one no longer logged dropped)."""
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields, restval="", extrasaction="ignore",
+                               lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
+    atomic_write(path, write)
 
 
 class ModelSelection(BaseCallback):
@@ -101,7 +104,14 @@ class ModelSelection(BaseCallback):
     def _on_training_start(self) -> None:
         state = self.run_dir / BEST_STATE
         if state.exists():
-            self.best_key = _state_key(json.loads(state.read_text()))
+            saved = json.loads(state.read_text())
+            if "uncrossed" in saved:
+                self.best_key = ValidationScore(saved["failed_checks"], saved["uncrossed"],
+                                                saved["jerk"]).key
+            elif (self.run_dir / BEST).exists():
+                # A run from before the lexicographic order, whose score mixed J in (or lacked
+                # U): its best policy is evaluated again (deterministic: as when it was kept).
+                self.best_key = self._measure(self.run_dir / BEST)[0].key
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
@@ -116,10 +126,7 @@ class ModelSelection(BaseCallback):
             rows = list(csv.DictReader(f))
         kept = [r for r in rows if int(r["timesteps"]) <= timesteps]
         if len(kept) < len(rows):
-            with open(path, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
-                w.writeheader()
-                w.writerows(kept)
+            _write_rows(path, list(rows[0]), kept)
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.every:
@@ -135,19 +142,23 @@ class ModelSelection(BaseCallback):
             self.comfort_bars = {n: figures_of(n, bare)["mean_abs_jerk"] for n in self.comfort_names}
         return self.comfort_bars
 
+    def _measure(self, model: Path) -> tuple[ValidationScore, dict[str, float]]:
+        from sicontrol.experiments.competence import measure
+        from sicontrol.training.policy import TrainedPolicy
+
+        metrics = measure(TrainedPolicy(self.run_dir, self.config, model_path=model), self.names)
+        return validation_score(metrics, self.names, self._bars()), metrics
+
     def evaluate(self) -> ValidationScore:
         """Evaluate the current policy; keep it if it beats the best so far."""
-        from sicontrol.experiments.competence import checks, figures_of, measure
-        from sicontrol.training.policy import TrainedPolicy
+        from sicontrol.experiments.competence import checks, figures_of
 
         self.last = self.num_timesteps // self.every * self.every
         self.evaluated_at = self.num_timesteps
         candidate = self.run_dir / CANDIDATE
         atomic_write(candidate, lambda p: self.model.save(p))
-        policy = TrainedPolicy(self.run_dir, self.config, model_path=candidate)
-        metrics = measure(policy, self.names)
+        result, metrics = self._measure(candidate)
         bars = self._bars()
-        result = validation_score(metrics, self.names, bars)
         best = result.key > self.best_key
         if best:
             os.replace(candidate, self.run_dir / BEST)
@@ -174,11 +185,7 @@ class ModelSelection(BaseCallback):
             if header != fields:  # a run resumed from an older version: its rows get the new columns
                 with open(path, newline="") as f:
                     rows = list(csv.DictReader(f))
-                with open(path, "w", newline="") as f:
-                    w = csv.DictWriter(f, fieldnames=fields, restval="", extrasaction="ignore",
-                                       lineterminator="\n")
-                    w.writeheader()
-                    w.writerows(rows)
+                _write_rows(path, fields, rows)
         new = not path.exists()
         with open(path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
