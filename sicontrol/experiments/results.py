@@ -184,6 +184,7 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
     from sicontrol.experiments.training_grid import aggregate, reference_rows, wide_table
 
     start = time.perf_counter()
+    commit = git_commit()  # before this page rewrites its own files, which would read as dirty
     results = load_grid(grid_dir) if results is None else results
     done = [r for r in results if r.get("status") in FINISHED]
     references = reference_rows() if references is None else references
@@ -256,7 +257,7 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "a time, one per core, torch on one thread each: the wall times below were measured with "
         "the other core busy; each run then evaluated on the test scenarios and on "
         "scenarios/stress).", "",
-        f"- page written: {time.strftime('%Y-%m-%d %H:%M:%S')} at commit `{git_commit()}`",
+        f"- page written: {time.strftime('%Y-%m-%d %H:%M:%S')} at commit `{commit}`",
         f"- grid `{grid_dir}`: {len(done)} finished run(s) of {len(results)}; trained at commit(s) "
         f"{', '.join(f'`{c}`' for c in commits)}",
         f"- machine (this page): {machine()}",
