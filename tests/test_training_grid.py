@@ -63,6 +63,7 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     row = next(line for line in beside.splitlines() if line.startswith(f"| {arm.name} |"))
     assert f"{res['signal_matrix/red_violations']:.0f}, {res['signal_matrix/crossed_pct']:.0f}, " in row
     for part in ("sictl sweep results", "at commit", "machine (this page)", "training wall time",
+                 "What keeps runs from competence",
                  "IDM with and without the shield", "idm:shield=off", "ddpg-small", "IQM [95 % CI]",
                  "P(X > Y)", "stress/cut_in", "profiles.png"):
         assert part in text, part
@@ -119,3 +120,23 @@ def test_ray_backend_runs_a_two_run_grid(tmp_path, monkeypatch):
     results = run_grid(tasks, "ray", workers=2)
     assert [r["status"] for r in results] == ["finished", "finished"]
     assert all((t.run_dir / "result.json").exists() for t in tasks)
+
+
+def test_failure_counts_per_check_and_algorithm():
+    from sicontrol.experiments.results import failure_counts
+
+    hb = {"cases": 1, "collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0,
+          "max_decel": 3.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.3}
+
+    def run(algo, seed, **f):
+        return {"algo": algo, "seed": seed, "variant": "default",
+                **{f"hard_brake/{k}": v for k, v in (hb | f).items()}}
+    done = [run("sac", 0, min_gap=1.0, mean_abs_jerk=0.2),  # fails min gap and the comfort bar
+            run("sac", 1, mean_abs_jerk=0.2),  # the comfort bar only
+            run("td3", 0, red_violations=2),  # a red violation
+            run("td3", 1)]  # passes
+    t = failure_counts(done, ["hard_brake"], 0.112, ()).set_index("check")
+    assert t.to_dict("index") == {"smoother than bare IDM": {"sac": 2, "td3": 0},
+                                  "min gap >= 1.5 m": {"sac": 1, "td3": 0},
+                                  "no red violation": {"sac": 0, "td3": 1}}
+    assert list(t.index)[0] == "smoother than bare IDM"  # the most often failed first

@@ -84,6 +84,23 @@ def verdicts(r: dict, names, bar: float, stress) -> dict[str, list[str]]:
     return out
 
 
+def failure_counts(done: list[dict], names, bar: float, stress) -> pd.DataFrame:
+    """Per check (its name without the scenario) and algorithm: the number of runs that fail it
+    on at least one of `names`; the checks failed most often first."""
+    fails: dict[str, dict[str, int]] = {}
+    algos = list(dict.fromkeys(_label(r) for r in done))
+    for r in done:
+        failed = {c for cs in verdicts(r, names, bar, stress).values() for c in cs}
+        for check in sorted(failed):
+            row = fails.setdefault(check, dict.fromkeys(algos, 0))
+            row[_label(r)] += 1
+    if not fails:
+        return pd.DataFrame()
+    table = pd.DataFrame.from_dict(fails, orient="index")[algos]
+    table = table.loc[table.sum(axis=1).sort_values(ascending=False, kind="stable").index]
+    return table.rename_axis("check").reset_index()
+
+
 def _scenario_row(who: str, name: str, f: dict, failed: list[str]) -> dict:
     return {"controller": who, "scenario": name, "cases": f.get("cases"),
             "collisions": f["collisions"], "red violations": f["red_violations"],
@@ -219,6 +236,7 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         counts = counts.reset_index()
     else:
         counts = pd.DataFrame()
+    blockers = failure_counts(done, names, bar, stress)
 
     reps = reps or REPS
     stats_md, poi_md, figs = "(no finished runs)", "(no finished runs)", []
@@ -295,6 +313,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"No finished run in `{grid_dir}`: train a grid (above) and run this command on it.", "",
         "## Competent runs per algorithm", "",
         _md(counts), "",
+        "What keeps runs from competence: per check, the runs that fail it on at least one test or "
+        "stress scenario (a run can fail several).", "",
+        _md(blockers) if not blockers.empty else "(no finished runs)", "",
         "## Statistics over seeds (rliable)", "",
         "Scores per run and scenario (test and stress): `compliance` = the share of the scenario's "
         "checks that pass (the comfort check aside); `smoothness` = bare IDM's mean \\|jerk\\| over "
