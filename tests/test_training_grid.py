@@ -139,4 +139,6 @@ def test_failure_counts_per_check_and_algorithm():
     assert t.to_dict("index") == {"smoother than bare IDM": {"sac": 2, "td3": 0},
                                   "min gap >= 1.5 m": {"sac": 1, "td3": 0},
                                   "no red violation": {"sac": 0, "td3": 1}}
-    assert list(t.index)[0] == "smoother than bare IDM"  # the most often failed first
+    # the most often failed first, ties by name
+    assert list(t.index) == ["smoother than bare IDM", "min gap >= 1.5 m", "no red violation"]
+    assert failure_counts(done[3:], ["hard_brake"], 0.112, ()).empty  # no run fails a check

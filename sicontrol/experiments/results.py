@@ -86,7 +86,7 @@ def verdicts(r: dict, names, bar: float, stress) -> dict[str, list[str]]:
 
 def failure_counts(done: list[dict], names, bar: float, stress) -> pd.DataFrame:
     """Per check (its name without the scenario) and algorithm: the number of runs that fail it
-    on at least one of `names`; the checks failed most often first."""
+    on at least one of `names`; the checks failed most often first (ties by name)."""
     fails: dict[str, dict[str, int]] = {}
     algos = list(dict.fromkeys(_label(r) for r in done))
     for r in done:
@@ -96,9 +96,10 @@ def failure_counts(done: list[dict], names, bar: float, stress) -> pd.DataFrame:
             row[_label(r)] += 1
     if not fails:
         return pd.DataFrame()
-    table = pd.DataFrame.from_dict(fails, orient="index")[algos]
-    table = table.loc[table.sum(axis=1).sort_values(ascending=False, kind="stable").index]
-    return table.rename_axis("check").reset_index()
+    table = pd.DataFrame.from_dict(fails, orient="index")[algos].rename_axis("check").reset_index()
+    table["total"] = table[algos].sum(axis=1)
+    table = table.sort_values(["total", "check"], ascending=[False, True], kind="stable")
+    return table.drop(columns="total").reset_index(drop=True)
 
 
 def _scenario_row(who: str, name: str, f: dict, failed: list[str]) -> dict:
@@ -315,7 +316,8 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         _md(counts), "",
         "What keeps runs from competence: per check, the runs that fail it on at least one test or "
         "stress scenario (a run can fail several).", "",
-        _md(blockers) if not blockers.empty else "(no finished runs)", "",
+        _md(blockers) if not blockers.empty else
+        ("(no run fails a check)" if done else "(no finished runs)"), "",
         "## Statistics over seeds (rliable)", "",
         "Scores per run and scenario (test and stress): `compliance` = the share of the scenario's "
         "checks that pass (the comfort check aside); `smoothness` = bare IDM's mean \\|jerk\\| over "
