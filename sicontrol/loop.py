@@ -30,6 +30,7 @@ from sicontrol.simulator import Simulator, Transition
 
 OBS_BOUND = 2.0
 STOP_ROOM = 0.5  # m: the least room to the margin the stop-deceleration feature divides by
+MAX_STOP_MARGIN = 50.0  # m: farther back than this a stop is not a stop at the line
 
 # A reward maps a batch transition to named (N,) arrays: 'reward' (the composite) and any parts.
 RewardFn = Callable[[Transition], dict[str, np.ndarray]]
@@ -45,7 +46,7 @@ class ObservationSpec(StrictModel):
         False, description="add the distance to the stop line on a log scale, which resolves the "
         "last metres before the line")
     line_stop_decel: Optional[NonNegativeFloat] = Field(
-        None, description="add the constant deceleration that stops the FV this many metres "
+        None, le=MAX_STOP_MARGIN, description="add the constant deceleration that stops the FV this many metres "
         "before the line, v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2, 0 where no line "
         "is within the sensor range (margin in m; null: off)")
 

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -166,3 +168,17 @@ def test_stop_deceleration_feature_alone_follows_the_paper_state():
     obs = env.loop.observe()
     assert obs.shape == (1, 8) and obs[0, 7] == pytest.approx(0.2)
     assert obs[0, 3] == pytest.approx(10 / 200)  # the paper's d_tl / R, unchanged
+
+
+def test_stop_deceleration_margin_out_of_range_is_refused(tmp_path):
+    from sicontrol.inputs import InputError
+    from sicontrol.training.config import load_algo_config
+
+    text = Path("algos/ddpg.yaml").read_text()
+    for bad in ("-1", "1000", ".inf"):
+        cfg = tmp_path / "bad.yaml"
+        cfg.write_text(text.replace("line_log_distance: true}",
+                                    f"line_log_distance: true, line_stop_decel: {bad}}}"))
+        with pytest.raises(InputError) as err:
+            load_algo_config(str(cfg))
+        assert "observation.line_stop_decel" in str(err.value) and "bad.yaml: line" in str(err.value)

@@ -33,6 +33,7 @@ class ValidationScore:
     failed: int
     uncrossed: float
     jerk: float
+    failures: tuple[str, ...] = ()  # "<scenario>: <check>" of each failed check
 
     @property
     def score(self) -> float:
@@ -60,17 +61,17 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     """
     from sicontrol.experiments.competence import CROSSES, checks, figures_of
 
-    failed, uncrossed, jerks = 0, 0.0, []
+    failures, uncrossed, jerks = [], 0.0, []
     for name in names:
         f = figures_of(name, metrics)
         c = checks(name, f, comfort_bars.get(name))
-        failed += sum(not ok for ok in c.values())
+        failures += [f"{name}: {check}" for check, ok in c.items() if not ok]
         if CROSSES in c:
             uncrossed += (1.0 - f["crossed_pct"] / 100.0) * len(c)
         if name in comfort_bars:
             jerks.append(f["mean_abs_jerk"])
     jerk = sum(jerks) / len(jerks) if jerks else 0.0
-    return ValidationScore(failed, uncrossed, jerk)
+    return ValidationScore(len(failures), uncrossed, jerk, tuple(failures))
 
 
 def _write_rows(path: Path, fields: list[str], rows: list[dict]) -> None:
@@ -111,7 +112,7 @@ class ModelSelection(BaseCallback):
             elif (self.run_dir / BEST).exists():
                 # A run from before the lexicographic order, whose score mixed J in (or lacked
                 # U): its best policy is evaluated again (deterministic: as when it was kept).
-                self.best_key = self._measure(self.run_dir / BEST)[0].key
+                self.best_key = self._measure(self.run_dir / BEST).key
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
@@ -142,23 +143,20 @@ class ModelSelection(BaseCallback):
             self.comfort_bars = {n: figures_of(n, bare)["mean_abs_jerk"] for n in self.comfort_names}
         return self.comfort_bars
 
-    def _measure(self, model: Path) -> tuple[ValidationScore, dict[str, float]]:
+    def _measure(self, model: Path) -> ValidationScore:
         from sicontrol.experiments.competence import measure
         from sicontrol.training.policy import TrainedPolicy
 
         metrics = measure(TrainedPolicy(self.run_dir, self.config, model_path=model), self.names)
-        return validation_score(metrics, self.names, self._bars()), metrics
+        return validation_score(metrics, self.names, self._bars())
 
     def evaluate(self) -> ValidationScore:
         """Evaluate the current policy; keep it if it beats the best so far."""
-        from sicontrol.experiments.competence import checks, figures_of
-
         self.last = self.num_timesteps // self.every * self.every
         self.evaluated_at = self.num_timesteps
         candidate = self.run_dir / CANDIDATE
         atomic_write(candidate, lambda p: self.model.save(p))
-        result, metrics = self._measure(candidate)
-        bars = self._bars()
+        result = self._measure(candidate)
         best = result.key > self.best_key
         if best:
             os.replace(candidate, self.run_dir / BEST)
@@ -169,11 +167,10 @@ class ModelSelection(BaseCallback):
                  "num_timesteps": self.num_timesteps}))
         else:
             candidate.unlink(missing_ok=True)
-        fails = "; ".join(f"{n}: {c}" for n in self.names
-                          for c, ok in checks(n, figures_of(n, metrics), bars.get(n)).items() if not ok)
         self._log({"timesteps": self.num_timesteps, "score": result.score,
                    "failed_checks": result.failed, "uncrossed": result.uncrossed,
-                   "hard_brake_jerk": result.jerk, "best": int(best), "failed": fails or "-"})
+                   "hard_brake_jerk": result.jerk, "best": int(best),
+                   "failed": "; ".join(result.failures) or "-"})
         return result
 
     def _log(self, row: dict) -> None:
@@ -181,10 +178,9 @@ class ModelSelection(BaseCallback):
         fields = list(row)
         if path.exists():
             with open(path, newline="") as f:
-                header = next(csv.reader(f), [])
-            if header != fields:  # a run resumed from an older version: its rows get the new columns
-                with open(path, newline="") as f:
-                    rows = list(csv.DictReader(f))
+                reader = csv.DictReader(f)
+                rows = list(reader)
+            if reader.fieldnames != fields:  # a run resumed from an older version: new columns
                 _write_rows(path, fields, rows)
         new = not path.exists()
         with open(path, "a", newline="") as f:
