@@ -214,3 +214,29 @@ def test_shipped_configs_hold_the_papers_hyperparameters():
     for name in ("ddpg", "sac", "td3"):
         cfg = load_algo_config(name)
         assert cfg.max_change == 1.0 and cfg.decision_interval == 0.4 and cfg.total_timesteps == 20000
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "sac"])
+def test_learning_rates_fall_linearly_to_the_final_fraction(tmp_path, algo):
+    from sicontrol.training.run import build_model, make_env
+    path = small_config(tmp_path, algo, extra=EXTRA[algo] + "\n")
+    text = path.read_text().replace("learning_starts: 50", "learning_starts: 50\n  "
+                                    "final_learning_rate_fraction: 0.25")
+    path.write_text(text)
+    config = load_algo_config(path)
+    model = build_model(config, make_env(config), tmp_path)
+    from stable_baselines3.common.logger import configure
+    model.set_logger(configure(None, []))
+    optimizers = [model.actor.optimizer, model.critic.optimizer]
+    if algo == "sac":
+        optimizers.append(model.ent_coef_optimizer)
+    # Half-way (progress_remaining 0.5) the factor is 0.25 + 0.75 * 0.5 = 0.625 of each start rate;
+    # SAC's temperature rate is not scheduled.
+    for remaining, factor in ((1.0, 1.0), (0.5, 0.625), (0.0, 0.25)):
+        model._current_progress_remaining = remaining
+        model._update_learning_rate(optimizers)
+        lrs = [opt.param_groups[0]["lr"] for opt in optimizers]
+        assert lrs[0] == pytest.approx(1e-3 * factor, rel=1e-12)
+        assert lrs[1] == pytest.approx(1.5e-3 * factor, rel=1e-12)
+        if algo == "sac":
+            assert lrs[2] == 1e-3

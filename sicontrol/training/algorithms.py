@@ -10,7 +10,8 @@ from stable_baselines3.common.utils import update_learning_rate
 
 
 class _CriticRate:
-    """Keeps the critic's optimiser at `critic_learning_rate` (SB3 has one rate for all)."""
+    """Keeps the critic's optimiser at `critic_learning_rate` (SB3 has one rate for all), scaled
+    as the actor's rate is by its schedule (lr_schedule(p) / lr_schedule(1))."""
 
     critic_learning_rate: float | None = None
 
@@ -22,7 +23,7 @@ class _CriticRate:
         for opt in optimizers:
             is_critic = opt is self.critic.optimizer
             if is_critic and self.critic_learning_rate is not None:
-                update_learning_rate(opt, self.critic_learning_rate)
+                update_learning_rate(opt, self.critic_learning_rate * lr / self.lr_schedule(1.0))
             elif opt is getattr(self, "ent_coef_optimizer", None) and \
                     getattr(self, "entropy_learning_rate", None) is not None:
                 update_learning_rate(opt, self.entropy_learning_rate)

@@ -31,6 +31,9 @@ class Hyperparameters(StrictModel):
     learning_starts: int = Field(1000, ge=0, description="decisions before the first update")
     train_freq: PositiveInt = Field(1, description="decisions between updates")
     gradient_steps: PositiveInt = Field(1, description="gradient steps per update")
+    final_learning_rate_fraction: float = Field(
+        1.0, ge=0, le=1, description="the actor and critic learning rates fall linearly over "
+        "total_timesteps to this fraction of their values; 1: constant (the paper)")
 
     @model_validator(mode="after")
     def _batch(self) -> Hyperparameters:

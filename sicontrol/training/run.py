@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, PositiveInt, ValidationError
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.utils import LinearSchedule, set_random_seed
 
 from sicontrol.inputs import InputError, read_yaml, validation_to_input_error
 from sicontrol.runs import (atomic_write, file_record, locked_dir, provenance, remove_stale_temp_files,
@@ -31,7 +31,7 @@ from sicontrol.runs import (atomic_write, file_record, locked_dir, provenance, r
 from sicontrol.training.algorithms import DecayingGaussianNoise, algorithm_class
 from sicontrol.training.checkpoint import (CHECKPOINT_DIR, read_checkpoint, restore_model,
                                            restore_progress, write_checkpoint)
-from sicontrol.training.config import AlgoConfig, TrainingInputs, check_training_inputs
+from sicontrol.training.config import AlgoConfig, Hyperparameters, TrainingInputs, check_training_inputs
 from sicontrol.training.selection import ModelSelection
 from sicontrol.training.vec_env import LoopVecEnv
 
@@ -55,11 +55,20 @@ def action_scale(env: LoopVecEnv) -> float:
     return max(spans)
 
 
+def learning_rate_schedule(h: Hyperparameters) -> float | LinearSchedule:
+    """The actor's rate as a function of SB3's progress_remaining (1 at the start, 0 at
+    total_timesteps, kept across resumes); the critic's follows it (algorithms._CriticRate)."""
+    if h.final_learning_rate_fraction == 1.0:
+        return h.actor_learning_rate
+    return LinearSchedule(h.actor_learning_rate, h.actor_learning_rate * h.final_learning_rate_fraction,
+                          end_fraction=1.0)
+
+
 def build_model(config: AlgoConfig, env: LoopVecEnv, run_dir: Path):
     h = config.hyperparameters
     cls = algorithm_class(config.algo)
     kwargs: dict[str, Any] = dict(
-        learning_rate=h.actor_learning_rate, critic_learning_rate=h.critic_learning_rate,
+        learning_rate=learning_rate_schedule(h), critic_learning_rate=h.critic_learning_rate,
         buffer_size=h.buffer_size, learning_starts=h.learning_starts, batch_size=h.batch_size,
         tau=h.tau, gamma=h.gamma, train_freq=h.train_freq, gradient_steps=h.gradient_steps,
         policy_kwargs={"net_arch": list(h.net_arch)}, seed=config.seed, verbose=0, device="cpu",
