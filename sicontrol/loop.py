@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Optional
+from typing import Annotated, Literal, Optional, Union
 
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat
@@ -31,6 +31,7 @@ from sicontrol.simulator import Simulator, Transition
 OBS_BOUND = 2.0
 STOP_ROOM = 0.5  # m: the least room to the margin the stop-deceleration feature divides by
 MAX_STOP_MARGIN = 50.0  # m: farther back than this a stop is not a stop at the line
+MAX_SPAT_SCALE = 3600.0  # s: the time left is read up to an hour
 
 # A reward maps a batch transition to named (N,) arrays: 'reward' (the composite) and any parts.
 RewardFn = Callable[[Transition], dict[str, np.ndarray]]
@@ -41,6 +42,10 @@ class ObservationSpec(StrictModel):
 
     sensor_range: PositiveFloat = Field(200.0, description="LV farther than this is not seen (m)")
     spat: bool = Field(False, description="add the time left in the current phase (SPaT)")
+    spat_scale: Union[Literal["cycle"], Annotated[float, Field(gt=0, le=MAX_SPAT_SCALE)]] = Field(
+        "cycle", description="the SPaT feature is the time left divided by the plan's cycle "
+        "('cycle'), or by this many seconds, which reads the same seconds under any plan (at most "
+        "2, as every feature)")
     previous_acceleration: bool = Field(False, description="add the last applied acceleration")
     line_log_distance: bool = Field(
         False, description="add the distance to the stop line on a log scale, which resolves the "
@@ -72,8 +77,12 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
     obs[:, 6] = signal_here & (s.phase == RED)
     j = 7
     if spec.spat:
-        obs[:, j] = np.where(signal_here, np.minimum(s.time_left, sim.plan.cycle), 0.0) \
-            / sim.plan.cycle
+        if spec.spat_scale == "cycle":
+            obs[:, j] = np.where(signal_here, np.minimum(s.time_left, sim.plan.cycle), 0.0) \
+                / sim.plan.cycle
+        else:  # clipped to OBS_BOUND below
+            obs[:, j] = np.where(signal_here, np.minimum(s.time_left, MAX_SPAT_SCALE), 0.0) \
+                / spec.spat_scale
         j += 1
     if spec.previous_acceleration:
         obs[:, j] = s.fv_a / np.maximum(np.abs(c.a_min), c.a_max)

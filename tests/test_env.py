@@ -61,6 +61,28 @@ def test_info_and_signal_features():
     assert not info["shield"] and not info["collision"] and not (term or trunc)
 
 
+def test_spat_reads_seconds_under_any_plan():
+    # long_cycle: green 20 or 35 s, amber 4, red 36 or 51 s. Case 0 (20/4/36, offset 0) starts with
+    # 20 s of green left in a 60 s cycle; case 119 (35/4/51, offset 50) 11 s into the red, with
+    # 40 s of it left in a 90 s cycle.
+    seconds = SignalisedIntersectionEnv("stress/long_cycle",
+                                        observation={"spat": True, "spat_scale": 45.0})
+    cycle = SignalisedIntersectionEnv("stress/long_cycle", observation={"spat": True})
+    for case, left, period in ((0, 20.0, 60.0), (119, 40.0, 90.0)):
+        obs_s, _ = seconds.reset(options={"case": case})
+        obs_c, _ = cycle.reset(options={"case": case})
+        assert obs_s[7] == pytest.approx(left / 45.0) and obs_c[7] == pytest.approx(left / period)
+    # Under the shipped 45 s plan, 45 s and the cycle give the same numbers, step for step.
+    a = SignalisedIntersectionEnv("signal_matrix", observation={"spat": True, "spat_scale": 45.0})
+    b = SignalisedIntersectionEnv("signal_matrix", observation={"spat": True})
+    oa, _ = a.reset(options={"case": 21})
+    ob, _ = b.reset(options={"case": 21})
+    for _ in range(60):
+        assert oa.tobytes() == ob.tobytes()
+        oa = a.step(np.array([0.3], dtype=np.float32))[0]
+        ob = b.step(np.array([0.3], dtype=np.float32))[0]
+
+
 def test_log_distance_to_the_line_feature():
     obs_all = {"spat": True, "previous_acceleration": True, "line_log_distance": True}
     env = SignalisedIntersectionEnv("signal_matrix", observation=obs_all)
@@ -170,15 +192,17 @@ def test_stop_deceleration_feature_alone_follows_the_paper_state():
     assert obs[0, 3] == pytest.approx(10 / 200)  # the paper's d_tl / R, unchanged
 
 
-def test_stop_deceleration_margin_out_of_range_is_refused(tmp_path):
+@pytest.mark.parametrize("field, values", [("line_stop_decel", ("-1", "1000", ".inf")),
+                                           ("spat_scale", ("0", "-45", ".inf", ".nan", "week"))])
+def test_observation_option_out_of_range_is_refused(tmp_path, field, values):
     from sicontrol.inputs import InputError
     from sicontrol.training.config import load_algo_config
 
     text = Path("algos/ddpg.yaml").read_text()
-    for bad in ("-1", "1000", ".inf"):
+    for bad in values:
         cfg = tmp_path / "bad.yaml"
         cfg.write_text(text.replace("line_log_distance: true}",
-                                    f"line_log_distance: true, line_stop_decel: {bad}}}"))
+                                    f"line_log_distance: true, {field}: {bad}}}"))
         with pytest.raises(InputError) as err:
             load_algo_config(str(cfg))
-        assert "observation.line_stop_decel" in str(err.value) and "bad.yaml: line" in str(err.value)
+        assert f"observation.{field}" in str(err.value) and "bad.yaml: line" in str(err.value)

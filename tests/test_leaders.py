@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sicontrol.data.dataset import read_trajectory
+from sicontrol.data.dataset import RecordedTrace, read_trajectory
 from sicontrol.leaders import ou_speeds, ou_traces, profile_traces, resample
 from sicontrol.scenario import OULeader, ProfileLeader, Segment, load_scenario, expand_cases
 from sicontrol.simulator import Simulator
@@ -109,3 +109,22 @@ def test_profile_batch_equals_one_by_one():
         alone = profile_traces([ld], 300, 0.04)
         for k in range(3):
             assert np.allclose(together[k][i], alone[k][0])
+
+
+def test_a_pairs_leader_never_moves_backwards_but_a_trace_may():
+    from sicontrol.data.dataset import RecordedPair
+    t = np.arange(0.0, 4.01, 0.5)
+    # moves 10 m, drifts back 0.3 m while standing (smoothing overshoot), moves on
+    lv_x = np.array([0.0, 5.0, 10.0, 9.8, 9.7, 9.7, 10.0, 12.0, 15.0])
+    lv_v = np.array([10.0, 10.0, 0.0, -0.2, 0.0, 0.0, 0.5, 4.0, 6.0])
+    zeros = np.zeros_like(t)
+    lv_v[4] = 0.2  # the smoothed speed may say forward while the track goes back
+    pair = RecordedPair(0, "d", "s", t, lv_x, lv_v, np.ones_like(t), zeros, zeros, zeros)
+    x, v, a, _ = resample(pair, 8, 0.5)
+    assert x.tolist() == [0.0, 5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 12.0, 15.0]
+    # held at 10 m (t = 1.5-2.5 s, the track behind 10 m), standing there; t = 3 s is at 10 m again
+    assert v.tolist() == [10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.5, 4.0, 6.0]
+    assert a.tolist() == [0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+    trace = RecordedTrace("lv.csv", t, lv_x, lv_v, None)  # a user's trace: a jump back is a cut-in
+    x, _, _, _ = resample(trace, 8, 0.5)
+    assert x.tolist() == lv_x.tolist()
