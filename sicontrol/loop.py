@@ -46,10 +46,7 @@ class ObservationSpec(StrictModel):
         "cycle", description="the SPaT feature is the time left divided by the plan's cycle "
         "('cycle'), or by this many seconds, which reads the same seconds under any plan (at most "
         "2, as every feature)")
-    previous_acceleration: Union[bool, Literal["command"]] = Field(
-        False, description="add the last applied acceleration (true), or the last command before "
-        "the shield ('command'); with max_change the change of acceleration starts from the "
-        "value observed, so 'command' is a pedal the agent moves from where it left it")
+    previous_acceleration: bool = Field(False, description="add the last applied acceleration")
     line_log_distance: bool = Field(
         False, description="add the distance to the stop line on a log scale, which resolves the "
         "last metres before the line")
@@ -60,7 +57,7 @@ class ObservationSpec(StrictModel):
 
     @property
     def size(self) -> int:
-        return (7 + int(self.spat) + int(bool(self.previous_acceleration)) + int(self.line_log_distance)
+        return (7 + int(self.spat) + int(self.previous_acceleration) + int(self.line_log_distance)
                 + int(self.line_stop_decel is not None))
 
 
@@ -88,7 +85,7 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
                 / spec.spat_scale
         j += 1
     if spec.previous_acceleration:
-        obs[:, j] = change_base(sim, spec) / np.maximum(np.abs(c.a_min), c.a_max)
+        obs[:, j] = s.fv_a / np.maximum(np.abs(c.a_min), c.a_max)
         j += 1
     if spec.line_log_distance:
         # d_tl / range gives the 5 m before the line 0.025 of the span; this gives them 0.34.
@@ -104,15 +101,6 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
     assert j == spec.size
     np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
     return obs.astype(np.float32)
-
-
-def change_base(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
-    """The acceleration (m/s^2) a change of acceleration starts from, the one the agent observes:
-    the last command (clipped to the limits, before the shield) with `previous_acceleration:
-    command`, else the last applied one. At a standstill every braking command applies 0, so from
-    the applied value all of them lead to the same state: a flat stretch of Q over the action on
-    which a deterministic actor gets no gradient (docs/model.md)."""
-    return sim.a_cmd if spec.previous_acceleration == "command" else sim.fv_a
 
 
 def action_to_accel(u: np.ndarray, a_min: np.ndarray | float, a_max: np.ndarray | float) -> np.ndarray:
@@ -191,8 +179,7 @@ class DecisionLoop:
         if self.max_change is None:
             return action_to_accel(u, c.a_min, c.a_max)
         u = np.minimum(np.maximum(u, -1.0), 1.0)
-        base = change_base(self.sim, self.observation)
-        return np.minimum(np.maximum(base + u * self.max_change, c.a_min), c.a_max)
+        return np.minimum(np.maximum(self.sim.fv_a + u * self.max_change, c.a_min), c.a_max)
 
     def step(self, action: np.ndarray, *, skip: np.ndarray | None = None,
              enforce_limits: bool = True,

@@ -83,29 +83,6 @@ def test_spat_reads_seconds_under_any_plan():
         ob = b.step(np.array([0.3], dtype=np.float32))[0]
 
 
-def test_change_from_the_command_tells_braking_commands_apart_at_a_standstill():
-    # A standing FV: from the applied acceleration (0) every braking change gives the same
-    # next state; from the last command, the command is remembered and observed.
-    obs = {"spat": True, "line_log_distance": True}
-    for prev, differ in ((True, False), ("command", True)):
-        seen = []
-        for u in (-1.0, -0.3):
-            env = SignalisedIntersectionEnv("signal_matrix", max_change=1.0, decision_interval=0.4,
-                                            observation=obs | {"previous_acceleration": prev})
-            env.reset(options={"case": 8})
-            sim = env.loop.sim
-            sim.state.fv_v[:], sim.fv_v[:], sim.fv_a[:], sim.a_cmd[:] = 0.0, 0.0, 0.0, 0.0
-            o1 = env.step(np.array([u], dtype=np.float32))[0]
-            assert sim.fv_v[0] == 0.0 and sim.fv_a[0] == 0.0  # it stands: nothing applied
-            o2 = env.step(np.array([0.5], dtype=np.float32))[0]
-            seen.append((o1[8], o2[8], sim.fv_a[0]))
-        if differ:  # -1 + 0.5 still brakes (stands); -0.3 + 0.5 = +0.2 m/s^2 moves off
-            assert seen[0][0] == pytest.approx(-0.25) and seen[1][0] == pytest.approx(-0.3 / 4)
-            assert seen[0][2] == 0.0 and seen[1][2] == pytest.approx(0.2)
-        else:  # both start from 0: +0.5 m/s^2 either way
-            assert seen[0] == seen[1] and seen[0][2] == pytest.approx(0.5)
-
-
 def test_log_distance_to_the_line_feature():
     obs_all = {"spat": True, "previous_acceleration": True, "line_log_distance": True}
     env = SignalisedIntersectionEnv("signal_matrix", observation=obs_all)
