@@ -1,8 +1,9 @@
 """Why a trained policy stands short of the line: its critic's Q(s, u) over the action at a stand.
 
 For each case where the run's policy stands more than `--short` m before the line at red with
-nothing ahead (the `stop_distance` of the summary), the case is driven again by the same policy in
-the gymnasium env until the FV has stood there for `--after` decisions; at that observation the
+nothing ahead (the `stop_distance` of the summary, its nearest stand), the case is driven again by
+the same policy in the gymnasium env until the FV has stood for `--after` decisions at its first
+stand more than `--short` m short (which may be an earlier, farther one); at that observation the
 critic (the first of SAC's and TD3's two) is evaluated over u = -1, -0.8, ..., 1 and printed beside
 the actor's own u. docs/training.md ("Standing short of the line") quotes its output.
 

@@ -171,9 +171,10 @@ def resample(trace: RecordedTrace | RecordedPair, n_steps: int, dt: float,
     if isinstance(trace, RecordedPair):
         # A pair's leader is one vehicle on a one-way approach, yet its smoothed track drifts back
         # by up to 0.36 m while it stands (65 of the shipped set's 160 pairs), with a speed of up
-        # to 0.2 m/s forward: a FV the shield lets creep up was then touched from ahead. It is held
-        # where its track is behind its farthest point, standing (v = a = 0) as held. A user's
-        # trace is replayed as recorded: there a jump back is a cut-in.
+        # to 0.28 m/s forward: a FV the shield lets creep up was then touched from ahead. It is
+        # held where its track is behind its farthest point, standing (v = a = 0) as held; this
+        # can delay its departure by up to about 1 s (docs/model.md). A user's trace is replayed
+        # as recorded: there a jump back is a cut-in.
         held = x < np.maximum.accumulate(x)
         x = np.maximum.accumulate(x)
         v[held], a[held] = 0.0, 0.0

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Literal, Optional, Union
+from typing import Literal, Optional, Union
 
 import numpy as np
-from pydantic import Field, NonNegativeFloat, PositiveFloat
+from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
 from sicontrol.inputs import StrictModel
 from sicontrol.signal import AMBER, GREEN, RED
@@ -42,10 +42,10 @@ class ObservationSpec(StrictModel):
 
     sensor_range: PositiveFloat = Field(200.0, description="LV farther than this is not seen (m)")
     spat: bool = Field(False, description="add the time left in the current phase (SPaT)")
-    spat_scale: Union[Literal["cycle"], Annotated[float, Field(gt=0, le=MAX_SPAT_SCALE)]] = Field(
-        "cycle", description="the SPaT feature is the time left divided by the plan's cycle "
-        "('cycle'), or by this many seconds, which reads the same seconds under any plan (at most "
-        "2, as every feature)")
+    spat_scale: Union[Literal["cycle"], float] = Field(
+        "cycle", description="with spat: the time left is divided by the plan's cycle ('cycle'), "
+        "or by this many seconds (0 < s <= 3600), which reads the same seconds under any plan "
+        "(at most 2, as every feature)")
     previous_acceleration: bool = Field(False, description="add the last applied acceleration")
     line_log_distance: bool = Field(
         False, description="add the distance to the stop line on a log scale, which resolves the "
@@ -54,6 +54,17 @@ class ObservationSpec(StrictModel):
         None, le=MAX_STOP_MARGIN, description="add the constant deceleration that stops the FV this many metres "
         "before the line, v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2, 0 where no line "
         "is within the sensor range (margin in m; null: off)")
+
+    @field_validator("spat_scale", mode="before")
+    @classmethod
+    def _spat_scale(cls, v: object) -> object:
+        # One message for every bad value (a Union would report only its first branch).
+        if v == "cycle":
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= MAX_SPAT_SCALE:
+            raise ValueError(f"expected 'cycle' or a time in seconds, 0 < s <= {MAX_SPAT_SCALE:g} "
+                             f"(got {v!r})")
+        return float(v)
 
     @property
     def size(self) -> int:

@@ -192,9 +192,10 @@ def test_stop_deceleration_feature_alone_follows_the_paper_state():
     assert obs[0, 3] == pytest.approx(10 / 200)  # the paper's d_tl / R, unchanged
 
 
-@pytest.mark.parametrize("field, values", [("line_stop_decel", ("-1", "1000", ".inf")),
-                                           ("spat_scale", ("0", "-45", ".inf", ".nan", "week"))])
-def test_observation_option_out_of_range_is_refused(tmp_path, field, values):
+@pytest.mark.parametrize("field, values, expected", [
+    ("line_stop_decel", ("-1", "1000", ".inf"), ""),
+    ("spat_scale", ("0", "-45", ".inf", ".nan", "week", "true", "4000"), "0 < s <= 3600")])
+def test_observation_option_out_of_range_is_refused(tmp_path, field, values, expected):
     from sicontrol.inputs import InputError
     from sicontrol.training.config import load_algo_config
 
@@ -206,3 +207,4 @@ def test_observation_option_out_of_range_is_refused(tmp_path, field, values):
         with pytest.raises(InputError) as err:
             load_algo_config(str(cfg))
         assert f"observation.{field}" in str(err.value) and "bad.yaml: line" in str(err.value)
+        assert expected in str(err.value)

@@ -166,7 +166,7 @@ def test_full_throttle_under_the_shield_never_collides_behind_2000_ou_leaders(tm
 
 def test_full_throttle_under_the_shield_never_touches_a_recorded_pairs_leader():
     # The shipped test pairs' leaders stand with tracks that drift back by centimetres; replayed
-    # as recorded, 10 of the 64 were touched by this controller (docs/model.md).
+    # as recorded, 14 of the 64 were touched by this controller (docs/model.md).
     sm, traj = _summary(load_scenario("pairs_test"), "constant:accel=2")
     assert len(sm) == 64 and not sm["collision"].any() and (sm["min_gap"] > 0).all()
     lv = traj.groupby("case")["lv_x"].diff().dropna()

@@ -240,3 +240,16 @@ def test_learning_rates_fall_linearly_to_the_final_fraction(tmp_path, algo):
         assert lrs[1] == pytest.approx(1.5e-3 * factor, rel=1e-12)
         if algo == "sac":
             assert lrs[2] == 1e-3
+
+
+def test_a_schedule_over_timesteps_with_an_episode_limit_is_warned(tmp_path):
+    from sicontrol.inputs import InputWarning
+    from sicontrol.training.config import check_training_inputs
+    path = small_config(tmp_path, "ddpg", extra=EXTRA["ddpg"] + "\ntotal_episodes: 5")
+    path.write_text(path.read_text().replace(
+        "learning_starts: 50", "learning_starts: 50\n  final_learning_rate_fraction: 0.5"))
+    with pytest.warns(InputWarning) as record:
+        check_training_inputs(load_algo_config(path))
+    w = [r.message for r in record if "total_episodes" in str(r.message)]
+    assert len(w) == 1 and w[0].field == "hyperparameters.final_learning_rate_fraction"
+    assert w[0].line is not None and "300 decisions" in w[0].message

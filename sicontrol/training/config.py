@@ -226,4 +226,10 @@ def check_training_inputs(config: AlgoConfig) -> TrainingInputs:
                    f"gradient step will be taken, the saved policy is its random initialisation",
                    file=config.source, field="hyperparameters.learning_starts",
                    line=config.line_of("hyperparameters", "learning_starts"))
+    if h.final_learning_rate_fraction < 1 and config.total_episodes is not None:
+        warn_input(f"the rates fall over total_timesteps ({config.total_timesteps:,} decisions), "
+                   f"not over total_episodes ({config.total_episodes:,}): a run that the episodes "
+                   f"end sooner stops before its rates are down",
+                   file=config.source, field="hyperparameters.final_learning_rate_fraction",
+                   line=config.line_of("hyperparameters", "final_learning_rate_fraction"))
     return TrainingInputs(config, cases, rewards)
