@@ -46,10 +46,7 @@ class CriticArgmax:
 
 def judged(policy) -> tuple[int, list[str]]:
     names = C.TEST_SCENARIOS + C.stress_scenarios()
-    metrics: dict[str, float] = {}
-    for name, sm in C.summaries(policy, names).items():
-        metrics.update(C.scenario_metrics(name, sm, sm.attrs["has_signal"]))
-    verdict = C.judge(metrics, names, C.comfort_bar(), stress=C.stress_scenarios())
+    verdict = C.judge(C.measure(policy, names), names, C.comfort_bar(), stress=C.stress_scenarios())
     fails = [f"{s.split('/')[-1]}: {c}" for s, f in zip(verdict["scenario"], verdict["failed"])
              if f for c in f.split(", ")]
     return len(fails), fails

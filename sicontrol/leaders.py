@@ -175,8 +175,9 @@ def resample(trace: RecordedTrace | RecordedPair, n_steps: int, dt: float,
         # held where its track is behind its farthest point, standing (v = a = 0) as held; this
         # can delay its departure by up to about 1 s (docs/model.md). A user's trace is replayed
         # as recorded: there a jump back is a cut-in.
-        held = x < np.maximum.accumulate(x)
-        x = np.maximum.accumulate(x)
+        peak = np.maximum.accumulate(x)
+        held = x < peak
+        x = peak
         v[held], a[held] = 0.0, 0.0
     a[0] = 0.0
     return x, v, a, horizon

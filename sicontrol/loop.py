@@ -88,12 +88,10 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
     obs[:, 6] = signal_here & (s.phase == RED)
     j = 7
     if spec.spat:
-        if spec.spat_scale == "cycle":
-            obs[:, j] = np.where(signal_here, np.minimum(s.time_left, sim.plan.cycle), 0.0) \
-                / sim.plan.cycle
-        else:  # clipped to OBS_BOUND below
-            obs[:, j] = np.where(signal_here, np.minimum(s.time_left, MAX_SPAT_SCALE), 0.0) \
-                / spec.spat_scale
+        scale = sim.plan.cycle if spec.spat_scale == "cycle" else spec.spat_scale
+        # The time left in a phase is under the cycle; a longer read in seconds is clipped to
+        # OBS_BOUND below. The minimum keeps the +inf of cases without a signal out.
+        obs[:, j] = np.where(signal_here, np.minimum(s.time_left, OBS_BOUND * scale), 0.0) / scale
         j += 1
     if spec.previous_acceleration:
         obs[:, j] = s.fv_a / np.maximum(np.abs(c.a_min), c.a_max)
