@@ -253,3 +253,15 @@ def test_a_schedule_over_timesteps_with_an_episode_limit_is_warned(tmp_path):
     w = [r.message for r in record if "total_episodes" in str(r.message)]
     assert len(w) == 1 and w[0].field == "hyperparameters.final_learning_rate_fraction"
     assert w[0].line is not None and "300 decisions" in w[0].message
+
+
+@pytest.mark.parametrize("bad", ["1.5", "-0.1", ".nan", "fast"])
+def test_a_bad_final_learning_rate_fraction_names_file_line_and_field(tmp_path, bad):
+    from sicontrol.inputs import InputError
+    path = small_config(tmp_path, "ddpg")
+    path.write_text(path.read_text().replace(
+        "learning_starts: 50", f"learning_starts: 50\n  final_learning_rate_fraction: {bad}"))
+    with pytest.raises(InputError) as err:
+        load_algo_config(path)
+    msg = str(err.value)
+    assert "hyperparameters.final_learning_rate_fraction" in msg and "ddpg.yaml: line 19" in msg  # the line written above
