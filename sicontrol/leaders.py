@@ -171,14 +171,16 @@ def resample(trace: RecordedTrace | RecordedPair, n_steps: int, dt: float,
     if isinstance(trace, RecordedPair):
         # A pair's leader is one vehicle on a one-way approach, yet its smoothed track drifts back
         # by up to 0.36 m while it stands (65 of the shipped set's 160 pairs), with a speed of up
-        # to 0.28 m/s forward: a FV the shield lets creep up was then touched from ahead. It is
-        # held where its track is behind its farthest point, standing (v = a = 0) as held; this
-        # can delay its departure by up to about 1 s (docs/model.md). A user's trace is replayed
-        # as recorded: there a jump back is a cut-in.
-        peak = np.maximum.accumulate(x)
-        held = x < peak
-        x = peak
-        v[held], a[held] = 0.0, 0.0
+        # to 0.28 m/s forward: a FV the shield lets creep up was then touched from ahead. Its
+        # backward steps are dropped, standing (v = a = 0 at both ends of each): every forward step
+        # is kept, so it departs when its recording does, and runs ahead of the recording by the
+        # drift dropped so far (up to 1.48 m on the shipped set; docs/model.md). A user's trace
+        # is replayed as recorded: there a jump back is a cut-in.
+        step = np.diff(x)
+        back = step < 0
+        x = x[0] + np.concatenate([[0.0], np.cumsum(np.where(back, 0.0, step))])
+        stand = np.concatenate([back, [False]]) | np.concatenate([[False], back])
+        v[stand], a[stand] = 0.0, 0.0
     a[0] = 0.0
     return x, v, a, horizon
 

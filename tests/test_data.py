@@ -250,9 +250,9 @@ def test_human_replays_the_recorded_follower():
         n = min(len(got), len(pair.t))
         assert np.abs(got["fv_v"].to_numpy()[:n] - np.maximum(pair.fv_v[:n], 0)).max() < 1e-6
         assert np.abs(got["fv_x"].to_numpy()[:n] - pair.fv_x[:n]).max() < 0.05
-        # the leader as recorded, held where its track drifts back (docs/model.md)
-        held = np.maximum.accumulate(pair.lv_x[:n])
-        assert np.abs(got["lv_x"].to_numpy()[:n] - held).max() < 1e-4
+        # the leader as recorded, less its backward steps (docs/model.md)
+        dropped = np.concatenate([[0.0], np.cumsum(np.maximum(-np.diff(pair.lv_x[:n]), 0.0))])
+        assert np.abs(got["lv_x"].to_numpy()[:n] - (pair.lv_x[:n] + dropped)).max() < 1e-4
     sm = summarize(traj, cases)
     assert not sm["collision"].any() and sm["shield_steps"].sum() == 0
 

@@ -121,10 +121,13 @@ def test_a_pairs_leader_never_moves_backwards_but_a_trace_may():
     lv_v[4] = 0.2  # the smoothed speed may say forward while the track goes back
     pair = RecordedPair(0, "d", "s", t, lv_x, lv_v, np.ones_like(t), zeros, zeros, zeros)
     x, v, a, _ = resample(pair, 8, 0.5)
-    assert x.tolist() == [0.0, 5.0, 10.0, 10.0, 10.0, 10.0, 10.0, 12.0, 15.0]
-    # held at 10 m (t = 1.5-2.5 s, the track behind 10 m), standing there; t = 3 s is at 10 m again
+    # the two backward steps (t = 1-2 s) dropped, standing at 10 m; from t = 2.5 s every forward
+    # step as recorded (departs at once), 0.3 m ahead of the recording
+    assert x == pytest.approx([0.0, 5.0, 10.0, 10.0, 10.0, 10.0, 10.3, 12.3, 15.3], abs=1e-12)
+    assert (np.diff(x) >= 0).all()
+    # standing at both ends of each dropped step (t = 1-2 s); the rest as recorded
     assert v.tolist() == [10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.5, 4.0, 6.0]
-    assert a.tolist() == [0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+    assert a.tolist() == [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
     trace = RecordedTrace("lv.csv", t, lv_x, lv_v, None)  # a user's trace: a jump back is a cut-in
     x, _, _, _ = resample(trace, 8, 0.5)
     assert x.tolist() == lv_x.tolist()
