@@ -44,7 +44,8 @@ def main() -> None:
         env = SignalisedIntersectionEnv(scenario, rewards=lambda tr: {"reward": np.zeros(1)},
                                         decision_interval=config.decision_interval,
                                         max_change=config.max_change,
-                                        observation=config.observation)
+                                        observation=config.observation,
+                                        action_span=config.action_span)
         obs, _ = env.reset(options={"case": case})
         done = False
         while not done:

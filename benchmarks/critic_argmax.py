@@ -33,7 +33,7 @@ class CriticArgmax:
         self.critic = algorithm_class(cfg.algo).load(model_file(run), device="cpu").critic
         self.name = f"argmax:{run.name}"
         self.observation, self.decision_interval = cfg.observation, cfg.decision_interval
-        self.max_change = cfg.max_change
+        self.max_change, self.action_span = cfg.max_change, cfg.action_span
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         n, k = len(obs), len(ACTIONS)

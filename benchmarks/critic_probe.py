@@ -45,7 +45,8 @@ def main() -> None:
     summary = summarize(rollout(loaded.cases, policy).trajectories, loaded.cases)
     short = summary.index[summary["stop_distance"] > args.short][:args.cases]
     env = SignalisedIntersectionEnv(loaded, rewards=cfg.rewards, decision_interval=cfg.decision_interval,
-                                    max_change=cfg.max_change, observation=cfg.observation)
+                                    max_change=cfg.max_change, observation=cfg.observation,
+                                    action_span=cfg.action_span)
     for case in short:
         obs, _ = env.reset(options={"case": int(case)})
         stood, done = 0, False

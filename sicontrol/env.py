@@ -19,7 +19,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector.utils import batch_space
 
 from sicontrol.leaders import LeaderTraces, build_leader_traces
-from sicontrol.loop import OBS_BOUND, DecisionLoop, Decision, ObservationSpec, RewardFn
+from sicontrol.loop import (OBS_BOUND, ActionSpan, Decision, DecisionLoop, ObservationSpec,
+                           RewardFn)
 from sicontrol.rewards import CompositeReward, RewardConfig, resolve_rewards
 from sicontrol.scenario import Case, Scenario, ScenarioCases, load_cases
 from sicontrol.signal import PHASE_LABELS
@@ -35,7 +36,7 @@ class _Setup:
     def __init__(self, scenario: str | Path | Scenario | ScenarioCases | None,
                  rewards: str | Path | RewardConfig | RewardFn | None,
                  decision_interval: float | None, max_change: float | None,
-                 observation: ObservationSpec | dict | None):
+                 observation: ObservationSpec | dict | None, action_span: ActionSpan = "limits"):
         loaded = scenario if isinstance(scenario, ScenarioCases) else \
             load_cases(scenario or DEFAULT_SCENARIO)
         self.scenario, self.cases = loaded.scenario, loaded.cases
@@ -47,6 +48,7 @@ class _Setup:
             self.reward_fn = CompositeReward(resolve_rewards(rewards, self.scenario))
         self.decision_interval = decision_interval
         self.max_change = max_change
+        self.action_span = action_span
         self.observation = observation if isinstance(observation, ObservationSpec) else \
             ObservationSpec.model_validate(observation or {})
         self.capacity = max(c.scenario.n_steps for c in self.cases)
@@ -73,7 +75,7 @@ class _Setup:
     def loop(self, cases: list[Case], leaders: LeaderTraces | None) -> DecisionLoop:
         sim = Simulator(cases, leaders, capacity=self.capacity)
         return DecisionLoop(sim, self.reward_fn, self.decision_interval, self.max_change,
-                            self.observation)
+                            self.observation, action_span=self.action_span)
 
 
 class _Prefetch:
@@ -124,13 +126,16 @@ class SignalisedIntersectionEnv(gym.Env):
     def __init__(self, scenario: str | Path | Scenario | ScenarioCases | None = None,
                  rewards: str | Path | RewardConfig | RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
-                 observation: ObservationSpec | dict | None = None):
+                 observation: ObservationSpec | dict | None = None,
+                 action_span: ActionSpan = "limits"):
         """`rewards`: a rewards file, a RewardConfig, or any callable Transition -> {'reward': ...};
         by default the scenario's own rewards file, else the shipped rewards.yaml.
         `decision_interval` (s): the action is held for that long (physics stays at dt).
-        `max_change` (m/s^2): the action is the change of acceleration per decision.
+        `max_change` (m/s^2): the action is the change of acceleration per decision;
+        `action_span='effective'` spans only the changes that take effect (`loop.change_span`).
         `observation`: an `ObservationSpec` (or its fields as a dict)."""
-        self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation)
+        self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation,
+                            action_span)
         self.scenario, self.cases = self.setup.scenario, self.setup.cases
         self.observation_space = self.setup.observation_space
         self.action_space = self.setup.action_space
@@ -172,12 +177,14 @@ class SignalisedIntersectionVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int = 1, scenario: str | Path | Scenario | ScenarioCases | None = None,
                  rewards: str | Path | RewardConfig | RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
-                 observation: ObservationSpec | dict | None = None, infos: bool = True):
+                 observation: ObservationSpec | dict | None = None, infos: bool = True,
+                 action_span: ActionSpan = "limits"):
         """As `SignalisedIntersectionEnv`, for `num_envs` slots. `infos=False` skips building the
         per-step info arrays (the SB3 adapter builds its own)."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation)
+        self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation,
+                            action_span)
         self.num_envs = num_envs
         self.single_observation_space = self.setup.observation_space
         self.single_action_space = self.setup.action_space

@@ -35,6 +35,9 @@ MAX_SPAT_SCALE = 3600.0  # s: the time left is read up to an hour
 
 # A reward maps a batch transition to named (N,) arrays: 'reward' (the composite) and any parts.
 RewardFn = Callable[[Transition], dict[str, np.ndarray]]
+# How a change-of-acceleration action spans its range: 'limits', u x max_change clipped to
+# [a_min, a_max]; 'effective', linearly over the changes that take effect (`change_span`).
+ActionSpan = Literal["limits", "effective"]
 
 
 class ObservationSpec(StrictModel):
@@ -124,6 +127,21 @@ def accel_to_action(a: np.ndarray, a_min: np.ndarray | float, a_max: np.ndarray 
     return np.clip(np.where(a < 0, a / np.abs(a_min), a / a_max), -1.0, 1.0)
 
 
+def change_span(v: np.ndarray, a_prev: np.ndarray, max_change: float,
+                a_min: np.ndarray | float, a_max: np.ndarray | float,
+                hold: float) -> tuple[np.ndarray, np.ndarray]:
+    """The accelerations (m/s^2) a change of at most `max_change` from `a_prev` can reach within
+    [a_min, a_max] and that take effect over a hold of `hold` s at speed `v` (m/s): (lo, hi).
+
+    The FV cannot roll back, so any acceleration below -v / hold (the one that stops it at the end
+    of the hold) stops it sooner, and at a standstill every braking command is the same 0: with
+    `u` spanning [lo, hi] no two actions at a standstill do the same (docs/model.md, "Action").
+    """
+    lo = np.maximum(a_prev - max_change, a_min)
+    hi = np.minimum(a_prev + max_change, a_max)
+    return np.minimum(np.maximum(lo, -v / hold), hi), hi
+
+
 def decision_steps(decision_interval: float | None, dt: float) -> int:
     """Physics steps per decision: the one place the hold is computed (at least one step)."""
     return max(1, int(round((decision_interval or dt) / dt)))
@@ -151,19 +169,24 @@ class DecisionLoop:
 
     `normalised=True` takes actions in [-1, 1]: accelerations (`action_to_accel`) or, with
     `max_change` (m/s^2), changes of acceleration per decision from the last applied acceleration,
-    the one the agent observes (docs/model.md says why not from its last command).
+    the one the agent observes (docs/model.md says why not from its last command); with
+    `action_span='effective'` those changes span only the ones that take effect (`change_span`).
     `normalised=False` takes accelerations in m/s^2 (classical controllers, the human replay).
     """
 
     def __init__(self, sim: Simulator, reward: RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
-                 observation: ObservationSpec | None = None, normalised: bool = True):
+                 observation: ObservationSpec | None = None, normalised: bool = True,
+                 action_span: ActionSpan = "limits"):
+        if action_span == "effective" and max_change is None:
+            raise ValueError("action_span 'effective' needs max_change (change-of-acceleration actions)")
         self.sim = sim
         self.reward = reward
         self.repeat = decision_steps(decision_interval, sim.dt)
         self.max_change = max_change
         self.observation = observation or ObservationSpec()
         self.normalised = normalised
+        self.action_span = action_span
 
     @property
     def n(self) -> int:
@@ -188,6 +211,10 @@ class DecisionLoop:
         if self.max_change is None:
             return action_to_accel(u, c.a_min, c.a_max)
         u = np.minimum(np.maximum(u, -1.0), 1.0)
+        if self.action_span == "effective":
+            lo, hi = change_span(self.sim.fv_v, self.sim.fv_a, self.max_change, c.a_min, c.a_max,
+                                 self.repeat * self.sim.dt)
+            return lo + 0.5 * (u + 1.0) * (hi - lo)
         return np.minimum(np.maximum(self.sim.fv_a + u * self.max_change, c.a_min), c.a_max)
 
     def step(self, action: np.ndarray, *, skip: np.ndarray | None = None,

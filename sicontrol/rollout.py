@@ -32,7 +32,10 @@ _STEP = ("fv_a_cmd", "jerk", "shield", "red_violation", "collision", "t_cross")
 
 @runtime_checkable
 class Policy(Protocol):
-    """A trained agent: normalised actions for an (N, D) observation batch, once per decision."""
+    """A trained agent: normalised actions for an (N, D) observation batch, once per decision.
+
+    An `action_span` attribute ('limits' or 'effective', `loop.ActionSpan`) is optional: without
+    one the changes of acceleration span their limits, as they did before the option existed."""
 
     name: str
     observation: ObservationSpec
@@ -108,7 +111,8 @@ def make_loop(sim: Simulator, driver: Controller | Policy, reward: RewardFn | No
     observation; a classical controller acting on accelerations every physics step."""
     if isinstance(driver, Policy):
         return DecisionLoop(sim, reward, driver.decision_interval, driver.max_change,
-                            driver.observation, normalised=True)
+                            driver.observation, normalised=True,
+                            action_span=getattr(driver, "action_span", "limits"))
     return DecisionLoop(sim, reward, None, None, normalised=False)
 
 

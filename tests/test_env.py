@@ -157,6 +157,47 @@ def test_change_actions():
         assert info["accel"] == pytest.approx(expected)
 
 
+def test_effective_change_actions_span_only_changes_that_take_effect():
+    from sicontrol.loop import DecisionLoop
+    from sicontrol.scenario import expand_cases
+    from sicontrol.simulator import Simulator
+    cases = expand_cases(load_scenario("hard_brake"))  # a_min -4, a_max 2 m/s^2; dt 0.04 s
+    sim = Simulator(cases * 4)
+    # standing; at 0.2 m/s (-0.5 m/s^2 stops it at the end of a 0.4 s hold) from 0 and from -1;
+    # at 5 m/s from -3.5 (a_min binds)
+    sim.fv_v[:] = [0.0, 0.2, 0.2, 5.0]
+    sim.fv_a[:] = [0.0, 0.0, -1.0, -3.5]
+    loop = DecisionLoop(sim, decision_interval=0.4, max_change=1.0, action_span="effective")
+    spans = {-1.0: [0.0, -0.5, -0.5, -4.0], 0.0: [0.5, 0.25, -0.25, -3.25], 1.0: [1.0, 1.0, 0.0, -2.5]}
+    for u, expected in spans.items():
+        assert loop.accelerations(np.full(4, u)) == pytest.approx(expected)
+    # where the limits and the stop bind nowhere it is u x max_change, as 'limits' is
+    sim.fv_v[:], sim.fv_a[:] = 5.0, 0.0
+    limits = DecisionLoop(sim, decision_interval=0.4, max_change=1.0)
+    u = np.array([-1.0, -0.3, 0.4, 1.0])
+    assert loop.accelerations(u) == pytest.approx(limits.accelerations(u))
+    with pytest.raises(ValueError, match="max_change"):
+        DecisionLoop(sim, action_span="effective")
+
+
+@pytest.mark.parametrize("span, distinct", [("limits", 1), ("effective", 3)])
+def test_at_a_standstill_braking_actions_differ_only_with_the_effective_span(span, distinct):
+    # Standing, every u <= 0 applies 0 m/s^2 under 'limits' (the FV cannot roll back), so three
+    # braking actions end the decision in one state; under 'effective' u = -1 stands and the
+    # others move off, each differently.
+    ends = []
+    for u in (-1.0, -0.6, -0.2):
+        env = SignalisedIntersectionEnv("hard_brake", decision_interval=0.4, max_change=1.0,
+                                        action_span=span)
+        env.reset(options={"case": 0})
+        sim = env.loop.sim
+        sim.fv_v[:], sim.fv_a[:] = 0.0, 0.0
+        env.step(np.array([u], dtype=np.float32))
+        ends.append((round(float(sim.fv_x[0]), 9), round(float(sim.fv_v[0]), 9)))
+    assert len(set(ends)) == distinct
+    assert ends[0][1] == 0.0  # u = -1 keeps it standing under either span
+
+
 def test_stop_deceleration_feature():
     """v^2 / (2 max(d_tl - margin, 0.5)) / |a_min|, at most 2; 0 with no line in range."""
     obs_all = {"spat": True, "previous_acceleration": True, "line_log_distance": True,

@@ -192,6 +192,8 @@ def test_same_seed_same_results(cli, tmp_path):
     (EXTRA["ddpg"] + "\nsb3: {warp_speed: 9}", "sb3.warp_speed"),
     (EXTRA["ddpg"] + "\ncolour: red", "colour"),
     ("entropy: {initial_log_alpha: -2.0, target_entropy: -2.0, learning_rate: 1.0e-3}", "entropy"),
+    (EXTRA["ddpg"] + "\naction_span: effective", "action_span"),  # it needs max_change
+    (EXTRA["ddpg"] + "\nmax_change: 1.0\naction_span: widest", "action_span"),
 ])
 def test_bad_config_exits_2(cli, tmp_path, extra, field):
     r = train(cli, tmp_path, small_config(tmp_path, extra=extra), "run")

@@ -11,7 +11,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_v
 
 from sicontrol.inputs import MAX_ACCEL, MAX_GAIN, MAX_TIME, FileModel, InputError, Seed, \
     StrictModel, finite_tree, format_loc, load_model, validation_to_input_error, warn_input
-from sicontrol.loop import ObservationSpec
+from sicontrol.loop import ActionSpan, ObservationSpec
 
 if TYPE_CHECKING:
     from sicontrol.rewards import RewardConfig
@@ -100,6 +100,9 @@ class AlgoConfig(FileModel):
     reward_scale: PositiveFloat = Field(1.0, le=MAX_GAIN, description="the learner sees reward x this")
     max_change: float | None = Field(None, gt=0, le=MAX_ACCEL, description=(
         "act on the change of acceleration per decision (m/s^2), not on it"))
+    action_span: ActionSpan = Field("limits", description=(
+        "with max_change: 'limits' (u x max_change, clipped to [a_min, a_max]) or 'effective' "
+        "(u spans linearly the changes that take effect over the decision; docs/model.md)"))
     observation: ObservationSpec = Field(default_factory=ObservationSpec)
     selection: Selection | None = Field(
         default_factory=Selection, description="keep the best policy on validation scenarios as "
@@ -114,6 +117,9 @@ class AlgoConfig(FileModel):
     def _algo_parts(self) -> AlgoConfig:
         if self.algo != "sac" and self.entropy is not None:
             raise ValueError(f"entropy: only SAC has a temperature, not {self.algo}")
+        if self.action_span == "effective" and self.max_change is None:
+            raise ValueError("action_span: 'effective' spans changes of acceleration; it needs "
+                             "max_change (m/s^2)")
         bad = finite_tree(self.sb3)
         if bad is not None:
             raise ValueError(f"sb3.{format_loc(bad[0])}: must be a finite number (got {bad[1]})")

@@ -118,6 +118,7 @@ class TrainedPolicy:
         self.observation = config.observation
         self.decision_interval = config.decision_interval
         self.max_change = config.max_change
+        self.action_span = config.action_span
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Normalised actions (N,) for an (N, D) batch."""

@@ -45,7 +45,8 @@ def make_env(config: AlgoConfig, inputs: TrainingInputs | None = None) -> LoopVe
     inputs = inputs or check_training_inputs(config)
     return LoopVecEnv(config.n_envs, reward_scale=config.reward_scale, scenario=inputs.scenario,
                       rewards=inputs.rewards, decision_interval=config.decision_interval,
-                      max_change=config.max_change, observation=config.observation)
+                      max_change=config.max_change, observation=config.observation,
+                      action_span=config.action_span)
 
 
 def action_scale(env: LoopVecEnv) -> float:
