@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from sicontrol.leaders import LeaderTraces, build_leader_traces
 from sicontrol.loop import (OBS_BOUND, ActionSpan, Decision, DecisionLoop, ObservationSpec,
-                           RewardFn)
+                           RewardFn, check_action_span)
 from sicontrol.rewards import CompositeReward, RewardConfig, resolve_rewards
 from sicontrol.scenario import Case, Scenario, ScenarioCases, load_cases
 from sicontrol.signal import PHASE_LABELS
@@ -47,6 +47,7 @@ class _Setup:
         else:
             self.reward_fn = CompositeReward(resolve_rewards(rewards, self.scenario))
         self.decision_interval = decision_interval
+        check_action_span(action_span, max_change)  # here, not at the first reset
         self.max_change = max_change
         self.action_span = action_span
         self.observation = observation if isinstance(observation, ObservationSpec) else \

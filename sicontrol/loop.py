@@ -142,6 +142,14 @@ def change_span(v: np.ndarray, a_prev: np.ndarray, max_change: float,
     return np.minimum(np.maximum(lo, -v / hold), hi), hi
 
 
+def check_action_span(action_span: str, max_change: float | None) -> None:
+    """Refuse an unknown span, and 'effective' without change-of-acceleration actions."""
+    if action_span not in ("limits", "effective"):
+        raise ValueError(f"action_span must be 'limits' or 'effective', got {action_span!r}")
+    if action_span == "effective" and max_change is None:
+        raise ValueError("action_span 'effective' needs max_change (change-of-acceleration actions)")
+
+
 def decision_steps(decision_interval: float | None, dt: float) -> int:
     """Physics steps per decision: the one place the hold is computed (at least one step)."""
     return max(1, int(round((decision_interval or dt) / dt)))
@@ -178,8 +186,7 @@ class DecisionLoop:
                  decision_interval: float | None = None, max_change: float | None = None,
                  observation: ObservationSpec | None = None, normalised: bool = True,
                  action_span: ActionSpan = "limits"):
-        if action_span == "effective" and max_change is None:
-            raise ValueError("action_span 'effective' needs max_change (change-of-acceleration actions)")
+        check_action_span(action_span, max_change)
         self.sim = sim
         self.reward = reward
         self.repeat = decision_steps(decision_interval, sim.dt)

@@ -180,6 +180,43 @@ def test_effective_change_actions_span_only_changes_that_take_effect():
         DecisionLoop(sim, action_span="effective")
 
 
+def test_the_action_span_reaches_training_and_evaluation():
+    # Standing, u = -0.5 asks for 0.25 m/s^2 under 'effective' (span [0, 1]) and -0.5 under
+    # 'limits' (applied as 0); the training env and a policy's rollout both take the config's span.
+    from sicontrol.loop import ObservationSpec
+    from sicontrol.rollout import rollout
+    from sicontrol.scenario import expand_cases
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.run import make_env
+    cfg = load_algo_config("ddpg").model_copy(update={"action_span": "effective", "n_envs": 2})
+    venv = make_env(cfg).venv
+    venv.reset(seed=0)
+    sim = venv.loop.sim
+    sim.fv_v[:], sim.fv_a[:] = 0.0, 0.0
+    assert venv.loop.accelerations(np.full(2, -0.5)) == pytest.approx([0.25, 0.25])
+    s = load_scenario("hard_brake")
+    standing = s.model_copy(update={"follower": s.follower.model_copy(update={"speed": 0.0})})
+    cases = expand_cases(standing)
+
+    class Stub:
+        name, observation, decision_interval, max_change = "stub", ObservationSpec(), 0.4, 1.0
+
+        def __init__(self, span):
+            self.action_span = span
+
+        def actions(self, obs):
+            return np.full(len(obs), -0.5)
+
+    # row 0 is the initial state; row 1 the first step's command
+    first = {span: rollout(cases, Stub(span)).trajectories["fv_a_cmd"].iloc[1]
+             for span in ("limits", "effective")}
+    assert first["effective"] == pytest.approx(0.25) and first["limits"] <= 0.0
+    with pytest.raises(ValueError, match="'limits' or 'effective'"):
+        SignalisedIntersectionEnv("hard_brake", max_change=1.0, action_span="effectve")
+    with pytest.raises(ValueError, match="max_change"):  # at construction, not the first reset
+        SignalisedIntersectionEnv("hard_brake", action_span="effective")
+
+
 @pytest.mark.parametrize("span, distinct", [("limits", 1), ("effective", 3)])
 def test_at_a_standstill_braking_actions_differ_only_with_the_effective_span(span, distinct):
     # Standing, every u <= 0 applies 0 m/s^2 under 'limits' (the FV cannot roll back), so three
