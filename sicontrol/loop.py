@@ -143,11 +143,13 @@ def change_span(v: np.ndarray, a_prev: np.ndarray, max_change: float,
 
 
 def check_action_span(action_span: str, max_change: float | None) -> None:
-    """Refuse an unknown span, and 'effective' without change-of-acceleration actions."""
+    """Refuse an unknown span, and 'effective' without change-of-acceleration actions (the one
+    place the rule lives: the env, the loop and the algorithm file all ask here)."""
     if action_span not in ("limits", "effective"):
-        raise ValueError(f"action_span must be 'limits' or 'effective', got {action_span!r}")
+        raise ValueError(f"action_span: expected 'limits' or 'effective', got {action_span!r}")
     if action_span == "effective" and max_change is None:
-        raise ValueError("action_span 'effective' needs max_change (change-of-acceleration actions)")
+        raise ValueError("action_span: 'effective' spans changes of acceleration; it needs "
+                         "max_change (m/s^2)")
 
 
 def decision_steps(decision_interval: float | None, dt: float) -> int:

@@ -11,7 +11,7 @@ from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_v
 
 from sicontrol.inputs import MAX_ACCEL, MAX_GAIN, MAX_TIME, FileModel, InputError, Seed, \
     StrictModel, finite_tree, format_loc, load_model, validation_to_input_error, warn_input
-from sicontrol.loop import ActionSpan, ObservationSpec
+from sicontrol.loop import ActionSpan, ObservationSpec, check_action_span
 
 if TYPE_CHECKING:
     from sicontrol.rewards import RewardConfig
@@ -117,9 +117,7 @@ class AlgoConfig(FileModel):
     def _algo_parts(self) -> AlgoConfig:
         if self.algo != "sac" and self.entropy is not None:
             raise ValueError(f"entropy: only SAC has a temperature, not {self.algo}")
-        if self.action_span == "effective" and self.max_change is None:
-            raise ValueError("action_span: 'effective' spans changes of acceleration; it needs "
-                             "max_change (m/s^2)")
+        check_action_span(self.action_span, self.max_change)
         bad = finite_tree(self.sb3)
         if bad is not None:
             raise ValueError(f"sb3.{format_loc(bad[0])}: must be a finite number (got {bad[1]})")
