@@ -400,7 +400,8 @@ def _sweep_scenario(scenario, model, controller, out, rewards) -> None:
 
 def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, workers, address,
                 name) -> None:
-    from sicontrol.experiments.training_grid import GridTask, aggregate, parse_seeds, run_grid
+    from sicontrol.experiments.training_grid import (STOPPED, GridTask, aggregate, parse_seeds,
+                                                     reference_rows, run_grid, wide_table)
     from sicontrol.runs import named_dir, timestamp, write_csv, write_yaml
     from sicontrol.training.config import check_training_inputs, load_algo_config
     from sicontrol.training.run import override
@@ -440,13 +441,21 @@ def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, wo
         else:
             console.print(f"{r['status']}: {tag}")
 
-    results = run_grid(tasks, backend, workers, address, on_result=report)
+    def stopping() -> None:
+        err_console.print("stopping: runs in training save a checkpoint, a run being evaluated "
+                          "finishes, queued runs do not start")
+
+    results = run_grid(tasks, backend, workers, address, on_result=report, on_stop=stopping)
+    stopped = [r for r in results if r["status"] in STOPPED]
+    if stopped:
+        done = sum(r["status"] not in STOPPED + ("failed",) for r in results)
+        console.print(f"interrupted: {done} of {len(results)} run(s) finished, {len(stopped)} not; "
+                      f"run the same command again to go on")
+        raise typer.Exit(130)
     from sicontrol.experiments.results import build_page, load_grid
-    from sicontrol.experiments.training_grid import reference_rows
     references = reference_rows()
     agg = aggregate(results + references)
     if not agg.empty:
-        from sicontrol.experiments.training_grid import wide_table
         write_csv(grid_dir / "aggregate.csv", agg)
         wide = wide_table(agg)
         write_csv(grid_dir / "aggregate_wide.csv", wide)

@@ -150,7 +150,8 @@ def test_resume_continues_the_step_counter(cli, tmp_path):
     assert episodes == list(range(1, len(episodes) + 1)) and progress["timesteps"].max() > 400
 
 
-def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])  # Ctrl-C; a scheduler's stop
+def test_a_stop_signal_leaves_a_loadable_checkpoint(tmp_path, sig):
     config = small_config(tmp_path, steps=200000)
     env = cli_env()
     proc = subprocess.Popen([sys.executable, "-m", "sicontrol.cli", "train", "--config", str(config),
@@ -161,7 +162,7 @@ def test_sigint_leaves_a_loadable_checkpoint(tmp_path):
     while time.time() < deadline and not (run / "checkpoints" / "state.json").exists():
         time.sleep(0.5)
     time.sleep(2)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "--resume" in out

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -109,6 +110,84 @@ def test_grid_killed_midway_and_rerun_completes(tmp_path):
     assert set(agg[agg["algo"] == "ddpg"]["seeds"]) == {3}
     assert {"idm", "idm-bare", "human"} <= set(agg["algo"])  # the references beside the runs
     assert (grid / "report.md").exists() and (grid / "report_figures" / "profiles.png").exists()
+
+
+def _children(pid: int) -> set[int]:
+    """The live processes whose parent is `pid` (Linux /proc)."""
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.add(pid)
+    return alive
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(tmp_path):
+    cfg = small_config(tmp_path, steps=3000)
+    cmd = [sys.executable, "-m", "sicontrol.cli", "sweep", "train", "--algo", "ddpg", "--seeds", "0-2",
+           "--config", str(cfg), "--workers", "2", "--name", "g"]
+    grid = tmp_path / "runs" / "g"
+    runs = [grid / f"ddpg-ddpg-seed{s}" for s in range(3)]
+
+    def start():
+        proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True, env=cli_env())
+        deadline = time.time() + 300
+        while time.time() < deadline and not all(
+                (r / "checkpoints" / "state.json").exists() for r in runs[:2]):
+            time.sleep(0.2)
+        time.sleep(3)  # training under way in both workers
+        return proc, _children(proc.pid)
+
+    # The grid process killed alone (SIGKILL: no chance to stop its workers): the workers find
+    # it gone, checkpoint their runs and exit by themselves.
+    proc, workers = start()
+    assert len(workers) >= 2
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 120
+    while time.time() < deadline and _alive(workers):
+        time.sleep(0.5)
+    assert not _alive(workers)
+    for run in runs[:2]:
+        assert not (run / "result.json").exists()
+        assert json.loads((run / "checkpoints" / "state.json").read_text())["num_timesteps"] > 0
+    assert not runs[2].exists()  # the queued run never started
+    # SIGTERM to the grid process alone (as `kill` or a scheduler sends it): a clean stop
+    proc, workers = start()
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=180)
+    assert proc.returncode == 130, err
+    assert "stopping" in err and "interrupted: 0 of 3 run(s) finished" in out, out
+    assert "Traceback" not in err and not _alive(workers)
+    assert not runs[2].exists() and not (grid / "aggregate.csv").exists()
+    steps = [json.loads((r / "checkpoints" / "state.json").read_text())["num_timesteps"]
+             for r in runs[:2]]
+    assert all(0 < s < 3000 for s in steps)
+    # ... and the same command goes on to the end, every run's episodes counted once
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900, env=cli_env())
+    assert r.returncode == 0, r.stderr
+    for run in runs:
+        assert json.loads((run / "result.json").read_text())["status"] == "finished"
+        progress = pd.read_csv(run / "progress.csv")
+        assert progress["episode"].tolist() == list(range(1, len(progress) + 1))
+        assert json.loads((run / "checkpoints" / "state.json").read_text())["num_timesteps"] == 3000
 
 
 def test_ray_backend_runs_a_two_run_grid(tmp_path, monkeypatch):

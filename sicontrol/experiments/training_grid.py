@@ -5,12 +5,21 @@ an existing cluster via its address). A grid directory runs/<grid>/ holds one ru
 task; a run is finished when its `result.json` exists. Running a grid again skips finished runs,
 resumes runs that have a checkpoint and restarts the others; a failed run is reported with its error
 and does not stop the rest.
+
+Stopping a local grid: Ctrl-C or SIGTERM to the `sictl` process stops it cleanly, as one run's
+Ctrl-C does. The runs in training save a checkpoint and stop (status "interrupted"), a run being
+evaluated finishes its evaluation, queued runs do not start ("not started"). A worker whose grid
+process is gone (killed with SIGKILL) checkpoints its run and exits by itself within seconds.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import threading
+import time
 import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -22,6 +31,7 @@ import pandas as pd
 from sicontrol.inputs import InputError
 from sicontrol.runs import write_text
 
+STOPPED = ("interrupted", "not started")  # statuses of a stopped grid's unfinished runs
 
 
 @dataclass(frozen=True)
@@ -83,8 +93,9 @@ def run_metrics(run_dir: Path, write_eval: bool = True) -> dict[str, float]:
     return out
 
 
-def run_task(task: GridTask) -> dict:
-    """Train (or resume) one run and evaluate it; never raises: errors come back in the result."""
+def run_task(task: GridTask, stop: Callable[[], bool] | None = None) -> dict:
+    """Train (or resume) one run and evaluate it; never raises: errors come back in the result.
+    A true `stop()` ends its training at a checkpoint (status "interrupted")."""
     run_dir = task.run_dir
     result_file = run_dir / "result.json"
     try:
@@ -98,7 +109,7 @@ def run_task(task: GridTask) -> dict:
         torch.set_num_threads(1)
         if (run_dir / "config.yaml").exists():
             # resume() finishes what a killed run left: from its checkpoint, or from scratch
-            outcome = resume(run_dir, show_progress=False)
+            outcome = resume(run_dir, show_progress=False, stop=stop)
         else:
             if run_dir.exists():
                 shutil.rmtree(run_dir)  # a start killed before it wrote its config
@@ -109,33 +120,103 @@ def run_task(task: GridTask) -> dict:
                        if v is not None}
             cfg = cfg.model_validate({**cfg.model_dump(), **updates})
             run_dir.mkdir(parents=True)
-            outcome = train(cfg, run_dir, show_progress=False)
+            outcome = train(cfg, run_dir, show_progress=False, stop=stop)
         if outcome is Outcome.INTERRUPTED:
             return {**asdict(task), "status": "interrupted"}
         metrics = run_metrics(run_dir)
         result = {**asdict(task), "run_dir": str(run_dir), "status": "finished", **metrics}
         write_text(result_file, json.dumps(result, indent=1))
         return result
+    except KeyboardInterrupt:  # a second Ctrl-C: the run's last complete checkpoint stands
+        return {**asdict(task), "status": "interrupted"}
     except BaseException as exc:  # noqa: BLE001 - a failed run must not stop the grid
         return {**asdict(task), "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=5)}
 
 
+# A local grid worker's state: the grid's stop event, and whether its grid process is gone.
+_worker: dict = {}
+
+
+def _start_worker(stop_event, parent: int) -> None:
+    """A local grid worker: Ctrl-C reaches it only where training catches it (`Interrupt`), so a
+    terminal's Ctrl-C never kills it between runs or in an evaluation; a thread watches for its
+    grid process to be gone (then the run in training checkpoints and the worker exits)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker.update(event=stop_event, orphaned=False)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        _worker["orphaned"] = True
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _worker_stop() -> bool:
+    return _worker["orphaned"] or _worker["event"].is_set()
+
+
+def _worker_task(task: GridTask) -> dict:
+    if _worker_stop():
+        result = {**asdict(task), "status": "not started"}
+    else:
+        result = run_task(task, stop=_worker_stop)
+    if _worker["orphaned"]:
+        os._exit(0)  # nobody to report to; the run is at a checkpoint or finished
+    return result
+
+
+class _GridStop:
+    """While a local grid runs: Ctrl-C or SIGTERM to this process sets the workers' stop event
+    and cancels the queued runs (once; the runs stop at their next decision)."""
+
+    def __init__(self, event, on_stop: Callable[[], None] | None) -> None:
+        self.event, self.on_stop, self.futures = event, on_stop, []
+        self._old: dict[int, object] = {}
+
+    def _handler(self, signum, frame) -> None:
+        if not self.event.is_set():
+            self.event.set()
+            for fut in self.futures:
+                fut.cancel()
+            if self.on_stop is not None:
+                self.on_stop()
+
+    def __enter__(self) -> _GridStop:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {sig: signal.signal(sig, self._handler)
+                         for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
 def run_grid(tasks: list[GridTask], backend: str = "local", workers: int = 2,
-             address: str | None = None, on_result: Callable[[dict], None] | None = None
-             ) -> list[dict]:
-    """Run every task on the chosen backend; results in task order."""
+             address: str | None = None, on_result: Callable[[dict], None] | None = None,
+             on_stop: Callable[[], None] | None = None) -> list[dict]:
+    """Run every task on the chosen backend; results in task order. A local grid stops cleanly
+    on Ctrl-C or SIGTERM (`on_stop()` is then called once); its unfinished runs come back with a
+    status in STOPPED."""
     if backend == "local":
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 
+        ctx = mp.get_context("spawn")
         results: dict[int, dict] = {}
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
+        with _GridStop(ctx.Event(), on_stop) as stop, ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_start_worker,
+                initargs=(stop.event, os.getpid())) as pool:
+            futures = {pool.submit(_worker_task, t): i for i, t in enumerate(tasks)}
+            stop.futures = list(futures)
             for fut in as_completed(futures):
                 i = futures[fut]
                 try:
                     results[i] = fut.result()
+                except CancelledError:
+                    results[i] = {**asdict(tasks[i]), "status": "not started"}
                 except BaseException as exc:  # noqa: BLE001 - a killed worker process
                     results[i] = {**asdict(tasks[i]), "status": "failed", "error": repr(exc)}
                 if on_result is not None:

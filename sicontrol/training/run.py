@@ -93,32 +93,44 @@ class Outcome(enum.Enum):
 
     FINISHED = "finished"
     ALREADY_FINISHED = "already finished"  # a resume of a run that had nothing left to do
-    INTERRUPTED = "interrupted"  # Ctrl-C: a checkpoint was saved; `--resume` continues
+    INTERRUPTED = "interrupted"  # Ctrl-C, SIGTERM: a checkpoint was saved; `--resume` continues
 
 
 class Interrupt:
-    """Ctrl-C during training asks for a checkpoint and a clean stop at the next decision; a second
-    Ctrl-C raises KeyboardInterrupt at once (the last complete checkpoint stands)."""
+    """Ctrl-C or SIGTERM during training asks for a checkpoint and a clean stop at the next
+    decision; a second signal raises KeyboardInterrupt at once (the last complete checkpoint stands).
 
-    def __init__(self) -> None:
-        self.requested = False
-        self._old: Any = None
+    SIGTERM is what a cluster's scheduler sends at a job's time limit (Slurm, before SIGKILL).
+    `stop()`, where given, is asked at each decision too: a grid worker's stop (its grid stopping,
+    or its grid's process gone), which counts as no signal."""
+
+    SIGNALS = (_signal.SIGINT, _signal.SIGTERM)
+
+    def __init__(self, stop: Callable[[], bool] | None = None) -> None:
+        self.signalled = False
+        self._stop = stop
+        self._old: dict[int, Any] = {}
+
+    @property
+    def requested(self) -> bool:
+        return self.signalled or (self._stop is not None and self._stop())
 
     def _handler(self, signum, frame) -> None:
-        if self.requested:
+        if self.signalled:
             raise KeyboardInterrupt
-        self.requested = True
+        self.signalled = True
 
     def __enter__(self) -> Interrupt:
-        try:
-            self._old = _signal.signal(_signal.SIGINT, self._handler)
-        except ValueError:  # not the main thread (a grid worker): no Ctrl-C to catch
-            self._old = None
+        for sig in self.SIGNALS:
+            try:
+                self._old[sig] = _signal.signal(sig, self._handler)
+            except ValueError:  # not the main thread: no signal to catch
+                break
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._old is not None:
-            _signal.signal(_signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            _signal.signal(sig, old)
 
 
 class TrainingCallback(BaseCallback):
@@ -324,9 +336,11 @@ def _new_model(config: AlgoConfig, run_dir: Path, inputs: TrainingInputs | None 
 
 
 def train(config: AlgoConfig, run_dir: Path, show_progress: bool = True,
-          max_episodes: int | None = None, inputs: TrainingInputs | None = None) -> Outcome:
-    """Train from scratch into a new, empty `run_dir`; Ctrl-C saves a checkpoint and returns
-    INTERRUPTED. A failure before the first checkpoint (at step 0) removes `run_dir` again.
+          max_episodes: int | None = None, inputs: TrainingInputs | None = None,
+          stop: Callable[[], bool] | None = None) -> Outcome:
+    """Train from scratch into a new, empty `run_dir`; Ctrl-C, SIGTERM or a true `stop()` saves a
+    checkpoint and returns INTERRUPTED. A failure before the first checkpoint (at step 0) removes
+    `run_dir` again.
 
     `max_episodes` (default: the config's total_episodes) ends training after that many episodes
     (or at total_timesteps, if sooner); `inputs`: the config's scenario and rewards as
@@ -335,7 +349,7 @@ def train(config: AlgoConfig, run_dir: Path, show_progress: bool = True,
     run_dir = Path(run_dir)
     max_episodes = max_episodes or config.total_episodes
     try:
-        with locked_dir(run_dir), Interrupt() as interrupt:
+        with locked_dir(run_dir), Interrupt(stop) as interrupt:
             torch.set_num_threads(1)
             inputs = inputs or check_training_inputs(config)
             write_yaml(run_dir / "config.yaml", _run_config(config, max_episodes, inputs))
@@ -388,7 +402,8 @@ def load_run_config(run_dir: Path) -> AlgoConfig:
 
 
 def resume(run_dir: Path, show_progress: bool = True,
-           on_start: Callable[[dict[str, Any] | None], None] | None = None) -> Outcome:
+           on_start: Callable[[dict[str, Any] | None], None] | None = None,
+           stop: Callable[[], bool] | None = None) -> Outcome:
     """Continue a run from its last checkpoint, exactly as it would have gone on uninterrupted.
 
     Before anything else the run's config.yaml and every checkpoint file are verified (a missing,
@@ -396,12 +411,12 @@ def resume(run_dir: Path, show_progress: bool = True,
     left it short (model.zip, the curve) and reported ALREADY_FINISHED, its files untouched
     otherwise. A run killed before its first checkpoint starts again from scratch.
     `on_start(state)` is told the verified checkpoint's counters (None: from scratch) before
-    training goes on.
+    training goes on; `stop` as in `train`.
     """
     run_dir = Path(run_dir)
     run_file = load_run_file(run_dir)
     config, max_episodes = run_file.algorithm, run_file.max_episodes
-    with locked_dir(run_dir), Interrupt() as interrupt:
+    with locked_dir(run_dir), Interrupt(stop) as interrupt:
         state = read_checkpoint(run_dir)
         remove_stale_temp_files(run_dir)
         torch.set_num_threads(1)
