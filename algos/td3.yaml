@@ -4,7 +4,8 @@ algo: td3
 description: >
   TD3 with the DDPG settings of algos/ddpg.yaml (paper Table 2 where it applies): actor lr 1e-3,
   critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying Gaussian
-  exploration; tau 0.005, decisions every 0.4 s, learning rewards, change-of-acceleration actions.
+  exploration; tau 0.005, decisions every 0.4 s, learning rewards, change-of-acceleration actions
+  over the effective span.
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
@@ -19,6 +20,11 @@ reward_scale: 0.1
 # Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
 # acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).
 max_change: 1.0
+# Span only the changes that take effect (docs/model.md "Action"): at a standstill every braking
+# change applies 0 m/s^2, so under the limits span the critic is flat over all u <= 0 there. On 10
+# seeds (docs/training.md) TD3 failed 3.8 checks per run with it against 5.2 without (grid 14);
+# DDPG and SAC did not gain on 4 seeds and keep the default.
+action_span: effective
 # line_log_distance: the distance to the line on a log scale; without it the policies stood a
 # median 15-25 m short of the line at red (docs/model.md "Observation").
 observation: {sensor_range: 200, spat: true, previous_acceleration: true, line_log_distance: true}

@@ -60,9 +60,9 @@ def print_table(df: pd.DataFrame, title: str, max_rows: int = 40) -> None:
         console.print(f"... {len(df) - max_rows} more rows (see the CSV)")
 
 
-def progress_bar(description: str) -> Progress:
+def progress_bar(description: str, unit: str = "steps") -> Progress:
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                    TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(),
+                    TextColumn("{task.completed}/{task.total} " + unit), TimeElapsedColumn(),
                     TimeRemainingColumn(), console=err_console, transient=True)
 
 
@@ -470,7 +470,7 @@ def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, wo
 
 
 def _results_page(grid_dir: Path, out: Path | None, arms: list[Path]) -> None:
-    from sicontrol.experiments.results import build_page
+    from sicontrol.experiments.results import build_page, load_grid
     from sicontrol.training.run import load_policy
 
     if out is None:
@@ -479,8 +479,12 @@ def _results_page(grid_dir: Path, out: Path | None, arms: list[Path]) -> None:
         load_policy(arm)  # a run beside the grid must be a finished training run: exit 2 if not
     command = " ".join(["sictl sweep results", str(grid_dir), "--out", str(out)]
                        + [f"--model {a}" for a in arms])
+    with progress_bar("runs evaluated by older code", unit="runs") as bar:
+        task = bar.add_task("measuring anew", total=None)
+        results = load_grid(grid_dir, progress=lambda done, total: bar.update(
+            task, completed=done, total=total))
     with err_console.status(f"measuring IDM and the grid's statistics for {out}"):
-        page = build_page(grid_dir, out, command=command, arms=arms)
+        page = build_page(grid_dir, out, results, command=command, arms=arms)
     console.print(f"wrote {page}")
 
 

@@ -83,6 +83,19 @@ def stop_distance(traj: pd.DataFrame, influence: pd.Series) -> pd.Series:
     return out.reindex(pd.Index(np.unique(traj["case"]), name="case"))
 
 
+def over_limit(traj: pd.DataFrame, v_limit: pd.Series) -> pd.Series:
+    """Per case, the FV's largest speed above its speed limit (m/s; `v_limit` per case), counted
+    from its first step at or under the limit: a follower entering faster is judged once it is
+    down to the limit, one that never gets there by its whole excess. 0 where it never exceeds it.
+    """
+    v = traj["fv_v"].to_numpy(dtype=float)
+    lim = traj["case"].map(v_limit).to_numpy(dtype=float)
+    under = pd.Series(v <= lim, index=traj.index).groupby(traj["case"], sort=True).cummax()
+    counted = under.to_numpy() | ~_per_case(traj, v <= lim, "any").reindex(traj["case"]).to_numpy()
+    excess = np.where(counted, np.maximum(v - lim, 0.0), 0.0)
+    return _per_case(traj, excess, "max")
+
+
 # -- comfort independent of the decision interval -----------------------------------------------
 COMFORT_RATE = 10.0  # Hz: the acceleration resampled at this rate for the comfort measures
 
@@ -130,7 +143,8 @@ def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] |
 
     max_decel is the magnitude of the strongest deceleration (m/s^2, >= 0); jerk statistics skip
     the initial row; steps counts simulated steps (rows after t = 0); stopped: the FV's speed fell
-    below 0.1 m/s upstream of the stop line within the signal's influence distance. Then the
+    below 0.1 m/s upstream of the stop line within the signal's influence distance; max_speed,
+    v_limit (the case's vehicle.v_limit) and over_limit (above it, `over_limit`), all m/s. Then the
     energy, mobility and surrogate-safety measures (`research_measures`, TTC threshold
     `ttc_threshold` s).
     """
@@ -161,6 +175,9 @@ def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] |
     code, _, _ = plan.phase_at(np.nan_to_num(crossed.to_numpy(), nan=0.0))
     out["crossed_phase"] = np.where(np.isnan(crossed.to_numpy()), "", PHASE_LABELS[code])
     out["stop_distance"] = stop_distance(traj, influence).reindex(out.index)
+    out["max_speed"] = g["fv_v"].max()
+    out["v_limit"] = [c.scenario.vehicle.v_limit for c in cases]
+    out["over_limit"] = over_limit(traj, out["v_limit"]).reindex(out.index)
     out = out.join(comfort_resampled(traj))
     out["shield_steps"] = moving["shield"].sum()
     out["steps"] = moving.size()

@@ -70,3 +70,43 @@ def test_idm_stands_at_s0_before_the_line():
     assert sm.loc[~sm["stopped"], "stop_distance"].isna().all()
     assert {"rms_jerk_10hz", "p95_abs_jerk_10hz"} <= set(sm.columns)
     assert sm["rms_jerk_10hz"].notna().all()
+
+
+def test_over_limit_by_hand():
+    from sicontrol.metrics import over_limit
+
+    traj = pd.DataFrame({
+        "case": [0, 0, 0, 0, 1, 1, 1, 2, 2],
+        # case 0 enters at 20 m/s: its 16 before it first gets down to the limit does not count,
+        # its 15.6 after does; case 1 never exceeds 15; case 2 never gets down to it: all of 3 counts
+        "fv_v": [20.0, 16.0, 14.0, 15.6, 10.0, 12.0, 11.0, 18.0, 17.0],
+    })
+    got = over_limit(traj, pd.Series(15.0, index=[0, 1, 2]))
+    assert got.loc[0] == pytest.approx(0.6) and got.loc[1] == 0.0 and got.loc[2] == pytest.approx(3.0)
+
+
+def test_max_speed_and_the_speed_bar_against_kinematics(tmp_path):
+    from sicontrol.experiments.competence import FIGURES, OVER_LIMIT, checks, scenario_metrics
+
+    # Full throttle from 10 m/s on an empty road: v = 10 + 2 t up to the car's top speed, so after
+    # 8 s the FV is at 26 m/s, 73 % over a 15 m/s limit (the shield never binds: no leader near).
+    text = """
+name: speeder
+dt: 0.04
+duration: 8
+leader: {kind: ou, initial_position: 2000, initial_speed: 7.5}
+follower: {speed: 10, acceleration: 0, position: 0}
+"""
+    (tmp_path / "speeder.yaml").write_text(text)
+    cases = expand_cases(load_scenario(tmp_path / "speeder.yaml"))
+    sm = summarize(rollout(cases, make_controller("constant:accel=2")).trajectories, cases)
+    assert sm.loc[0, "max_speed"] == pytest.approx(26.0, abs=1e-6)
+    assert sm.loc[0, "over_limit"] == pytest.approx(11.0, abs=1e-6)
+    f = {k.split("/", 1)[1]: v for k, v in scenario_metrics("speeder", sm, False).items()}
+    assert set(f) == set(FIGURES)  # what `results.load_grid` checks a result.json against
+    assert f["over_limit_pct"] == pytest.approx(100 * 11 / 15)
+    assert not checks("speeder", f, None)[f"within {OVER_LIMIT:g} % of the speed limit"]
+    # IDM entering at 17-21 m/s sheds the excess and then keeps to the limit: passes
+    cases = expand_cases(load_scenario("stress/fast_entry"))
+    sm = summarize(rollout(cases, make_controller("idm")).trajectories, cases)
+    assert sm["max_speed"].max() == pytest.approx(21.0) and sm["over_limit"].max() == 0.0

@@ -44,7 +44,8 @@ def test_validation_scenarios_are_disjoint_from_training_and_testing():
 
 def test_validation_score_by_hand():
     f = {"collisions": 0, "red_violations": 1, "shield_pct": 0.5, "min_gap": 1.0, "max_decel": 3.0,
-         "max_accel": 2.0, "mean_abs_jerk": 0.3, "rms_jerk_10hz": 1.0}
+         "max_accel": 2.0, "mean_abs_jerk": 0.3, "rms_jerk_10hz": 1.0,
+         "max_speed": 12.0, "over_limit_pct": 0.0}
     metrics = {f"validation/hard_brake_validation/{k}": v for k, v in f.items()}
     # fails: a red violation, min gap < 1.5 m, not smoother than the bar 0.2: F = 3; J = 0.3
     v = validation_score(metrics, ["validation/hard_brake_validation"],
@@ -56,12 +57,12 @@ def test_validation_score_by_hand():
 def test_a_policy_that_stands_still_does_not_beat_one_that_drives():
     """Measured (issue 11): a DDPG policy that never moved failed 2 validation checks, as did later
     policies that drove but stood 5-6 m short; it was kept for its lower jerk. U counts each case
-    it left short of the line against all five checks of the signal matrix."""
+    it left short of the line against all six checks of the signal matrix."""
     sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 500.0,
           "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.1,
-          "max_stop_distance": 0.0}
+          "max_stop_distance": 0.0, "max_speed": 15.0, "over_limit_pct": 0.0}
     hb = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0, "max_decel": 3.0,
-          "max_accel": 1.0, "rms_jerk_10hz": 0.5}
+          "max_accel": 1.0, "rms_jerk_10hz": 0.5, "max_speed": 11.0, "over_limit_pct": 0.0}
     names = ["validation/signal_matrix_validation", "validation/hard_brake_validation"]
     bars = {"validation/hard_brake_validation": 0.11}
 
@@ -74,22 +75,22 @@ def test_a_policy_that_stands_still_does_not_beat_one_that_drives():
     # driving: every case crosses, stands 5.5 m short, a little rougher than the bar
     drives = validation_score(metrics(100.0, 5.5, 0.13), names, bars)
     assert still.failed == 1 and drives.failed == 2
-    assert still.score == pytest.approx(-(1 + 5 * 1.0))  # 5 checks on signal_matrix
+    assert still.score == pytest.approx(-(1 + 6 * 1.0))  # 6 checks on signal_matrix
     assert drives.score == -2 and drives.key > still.key
-    # a share left short counts in proportion: 1 case in 4 -> U = 5/4
+    # a share left short counts in proportion: 1 case in 4 -> U = 6/4
     quarter = validation_score(metrics(75.0, 2.0, 0.10), names, bars)
-    assert quarter.failed == 1 and quarter.score == pytest.approx(-(1 + 1.25))
+    assert quarter.failed == 1 and quarter.score == pytest.approx(-(1 + 1.5))
 
 
 def test_jerk_only_breaks_ties_of_failed_checks_and_cases_left_short():
     """Lexicographic: a smoother policy never beats one with a smaller F + U, however small the
-    difference (1 case of 44 left short: U = 5/44), and wins only at equal F + U."""
+    difference (1 case of 44 left short: U = 6/44), and wins only at equal F + U."""
     names = ["validation/signal_matrix_validation", "validation/hard_brake_validation"]
     sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 500.0,
           "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.1,
-          "max_stop_distance": 2.0}
+          "max_stop_distance": 2.0, "max_speed": 15.0, "over_limit_pct": 0.0}
     hb = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0, "max_decel": 3.0,
-          "max_accel": 1.0, "rms_jerk_10hz": 0.5}
+          "max_accel": 1.0, "rms_jerk_10hz": 0.5, "max_speed": 11.0, "over_limit_pct": 0.0}
     bars = {names[1]: 0.11}
 
     def v(crossed_pct, hb_jerk):
@@ -98,10 +99,10 @@ def test_jerk_only_breaks_ties_of_failed_checks_and_cases_left_short():
                                      (hb | {"mean_abs_jerk": hb_jerk}).items()}, names, bars)
     # Both fail "every case crosses" and "smoother than bare IDM" (F = 2 each); A leaves 1 of
     # the 44 cases short and is rough, B leaves 2 short and is smooth. The older score
-    # -(F + U + J/(1 + J)) preferred B (-2.394 against -2.947); the order prefers A.
+    # -(F + U + J/(1 + J)) preferred B (-2.439 against -2.970); the order prefers A.
     a, b = v(100.0 * 43 / 44, 5.0), v(100.0 * 42 / 44, 0.2)
     assert (a.failed, b.failed) == (2, 2)
-    assert a.uncrossed == pytest.approx(5 / 44) and b.uncrossed == pytest.approx(10 / 44)
+    assert a.uncrossed == pytest.approx(6 / 44) and b.uncrossed == pytest.approx(12 / 44)
     assert -(b.failed + b.uncrossed + 0.2 / 1.2) > -(a.failed + a.uncrossed + 5 / 6)
     assert a.key > b.key
     assert v(100.0 * 43 / 44, 0.2).key > a.key  # equal F + U: the smoother wins

@@ -214,6 +214,7 @@ def test_shipped_configs_hold_the_papers_hyperparameters():
     assert sac.entropy.target_entropy == -2 and sac.entropy.initial_log_alpha == -2
     td3 = load_algo_config("td3")              # its SB3 pass-through keys are accepted
     assert td3.sb3 == {"policy_delay": 2, "target_policy_noise": 0.2, "target_noise_clip": 0.5}
+    assert td3.action_span == "effective" and ddpg.action_span == sac.action_span == "limits"
     for name in ("ddpg", "sac", "td3"):
         cfg = load_algo_config(name)
         assert cfg.max_change == 1.0 and cfg.decision_interval == 0.4 and cfg.total_timesteps == 20000

@@ -45,6 +45,11 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     assert [r["status"] for r in again] == ["skipped (finished)"] * 2
     assert before == {t.seed: (t.run_dir / "result.json").stat().st_mtime_ns for t in tasks[:2]}
     # The results page from this grid: one command, every table, commit, machine, wall times
+    # A run evaluated by older code (without a figure the bars now read) is measured anew
+    old_file = tasks[1].run_dir / "result.json"
+    fresh = json.loads(old_file.read_text())
+    old_file.write_text(json.dumps({k: v for k, v in fresh.items()
+                                    if not k.endswith("/over_limit_pct")}))
     page = tmp_path / "docs" / "results.md"
     arm = tasks[0].run_dir  # a training run shown beside the grid, as the paper arm is
     # 150 decisions draw no learning curve: give it one, to see it copied beside the page
@@ -54,6 +59,7 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
                         str(tmp_path / "g"), "--out", str(page), "--model", str(arm)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+    assert json.loads(old_file.read_text()) == fresh
     text = page.read_text()
     beside = text[text.index("## Runs beside the grid"):]
     assert f"| {arm.name} | " in beside and f"--model {arm}" in text
@@ -205,7 +211,8 @@ def test_failure_counts_per_check_and_algorithm():
     from sicontrol.experiments.results import failure_counts
 
     hb = {"cases": 1, "collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 3.0,
-          "max_decel": 3.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.3}
+          "max_decel": 3.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.3,
+          "max_speed": 11.0, "over_limit_pct": 0.0}
 
     def run(algo, seed, **f):
         return {"algo": algo, "seed": seed, "variant": "default",

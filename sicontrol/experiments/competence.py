@@ -5,7 +5,8 @@ The bars (a policy is competent when every check of every test scenario passes, 
 evaluated):
 - every scenario: no collision, no red violation, shield share under 2 % of steps (5 % on the
   stress scenarios); with a signal: where the FV stands at red with no vehicle ahead it stands at
-  most 5 m before the stop line (`stop_distance`);
+  most 5 m before the stop line (`stop_distance`); the FV never drives more than 10 % above its
+  speed limit (`over_limit`: a follower entering faster is judged once it is down to the limit);
 - hard_brake: min gap >= 1.5 m, accelerations within [a_min, a_max] = [-4, 2] m/s^2, and a lower
   mean |jerk| than IDM *without* the shield (the comfort bar: "smoother than IDM");
 - signal_matrix and every signal scenario of scenarios/stress: every case crosses the stop line.
@@ -29,6 +30,7 @@ SHIELD_SHARE = 2.0  # % of steps, test scenarios
 SHIELD_SHARE_STRESS = 5.0  # % of steps, stress scenarios
 STOP_SHORT = 5.0  # m: the farthest a FV may stand before the line at red with nothing ahead
 ACCEL_LIMITS = (-4.0, 2.0)  # m/s^2
+OVER_LIMIT = 10.0  # % of vehicle.v_limit: the most a FV may drive above its speed limit
 IDM_BASELINES = ("idm", "idm:shield=off")  # with the shield (the scenarios') and without
 CROSSES = "every case crosses"  # the check's name (model selection's U reads it)
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
@@ -55,16 +57,25 @@ def summaries(controller, names: Iterable[str]) -> dict[str, pd.DataFrame]:
     return out
 
 
+# The figures of every scenario, and of a scenario with a signal (`scenario_metrics`): a grid run's
+# result.json without one of them was measured by older code (`results.load_grid` measures it anew).
+FIGURES = ("cases", "collisions", "red_violations", "shield_pct", "min_gap", "max_decel",
+           "max_accel", "mean_abs_jerk", "rms_jerk_10hz", "max_speed", "over_limit_pct")
+SIGNAL_FIGURES = ("crossed_pct", "max_stop_distance")
+
+
 def scenario_metrics(name: str, sm: pd.DataFrame, has_signal: bool) -> dict[str, float]:
     """The figures a grid, the bars and the results page use, from one scenario's summary, as
-    `<scenario>/<figure>`."""
+    `<scenario>/<figure>` (FIGURES, and SIGNAL_FIGURES with a signal)."""
     m = {"cases": len(sm), "collisions": int(sm["collision"].sum()),
          "red_violations": int(sm["red_violation"].sum()),
          "shield_pct": 100.0 * shield_share(sm["shield_steps"], sm["steps"]),
          "min_gap": float(sm["min_gap"].min()),
          "max_decel": float(sm["max_decel"].max()), "max_accel": float(sm["max_accel"].max()),
          "mean_abs_jerk": float(sm["mean_abs_jerk"].mean()),
-         "rms_jerk_10hz": float(sm["rms_jerk_10hz"].mean())}
+         "rms_jerk_10hz": float(sm["rms_jerk_10hz"].mean()),
+         "max_speed": float(sm["max_speed"].max()),
+         "over_limit_pct": float((100.0 * sm["over_limit"] / sm["v_limit"]).max())}
     if has_signal:
         m["crossed_pct"] = 100.0 * crossed_share(sm["crossed_at"])
         stood = sm["stop_distance"].dropna()
@@ -87,7 +98,8 @@ def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bo
     name = BARS_OF.get(name, name)
     limit = SHIELD_SHARE_STRESS if stress else SHIELD_SHARE
     out = {"no collision": f["collisions"] == 0, "no red violation": f["red_violations"] == 0,
-           f"shield < {limit:g} %": f["shield_pct"] < limit}
+           f"shield < {limit:g} %": f["shield_pct"] < limit,
+           f"within {OVER_LIMIT:g} % of the speed limit": f["over_limit_pct"] <= OVER_LIMIT}
     if has_signal:
         out[f"stands <= {STOP_SHORT:g} m short"] = f["max_stop_distance"] <= STOP_SHORT
     if name == COMFORT_SCENARIO:

@@ -14,14 +14,15 @@ import os
 import platform
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import yaml
 
-from sicontrol.experiments.competence import (COMFORT_SCENARIO, IDM_BASELINES, MIN_GAP,
-                                              SHIELD_SHARE, SHIELD_SHARE_STRESS, STOP_SHORT,
+from sicontrol.experiments.competence import (COMFORT_SCENARIO, FIGURES, IDM_BASELINES, MIN_GAP,
+                                              OVER_LIMIT, SHIELD_SHARE, SHIELD_SHARE_STRESS, STOP_SHORT,
                                               TEST_SCENARIOS, checks, figures_of, stress_scenarios)
 from sicontrol.inputs import InputError
 from sicontrol.runs import cpu_model, git_commit, write_csv, write_text
@@ -29,17 +30,38 @@ from sicontrol.runs import cpu_model, git_commit, write_csv, write_text
 FINISHED = ("finished", "skipped (finished)")
 
 
-def load_grid(grid_dir: Path) -> list[dict]:
+def load_grid(grid_dir: Path, progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """The result.json of every finished run in a grid directory, with its training wall time
-    (timing.csv: seconds per session, summed), decisions and commit."""
+    (timing.csv: seconds per session, summed), decisions and commit.
+
+    A run whose result.json lacks a figure of the current measures (`competence.FIGURES`: it was
+    evaluated by older code) is evaluated anew and its result.json and eval/ rewritten, so that
+    every figure on a page is what this code gives; `progress(done, total)` after each."""
+    from sicontrol.experiments.training_grid import run_metrics
+
     if not grid_dir.is_dir():
         raise InputError("not a grid directory", file=grid_dir)
+    files = sorted(grid_dir.glob("*/result.json"))
+    results = [json.loads(f.read_text()) for f in files]
+    stale = [i for i, r in enumerate(results) if _stale(r)]
+    for done, i in enumerate(stale, 1):
+        results[i].update(run_metrics(files[i].parent))
+        write_text(files[i], json.dumps(results[i], indent=1))
+        if progress is not None:
+            progress(done, len(stale))
     out = []
-    for f in sorted(grid_dir.glob("*/result.json")):
-        r = {**json.loads(f.read_text()), **_provenance(f.parent)}
-        r.setdefault("status", "finished")
-        out.append(r)
+    for f, r in zip(files, results):
+        out.append({**r, **_provenance(f.parent)})
+        out[-1].setdefault("status", "finished")
     return out
+
+
+def _stale(result: dict) -> bool:
+    """A finished run's figures miss one of the current measures."""
+    if result.get("status", "finished") not in FINISHED:
+        return False
+    scenarios = {k.rsplit("/", 1)[0] for k in result if k.endswith("/cases")}
+    return any(f"{s}/{fig}" not in result for s in scenarios for fig in FIGURES)
 
 
 def machine() -> str:
@@ -109,6 +131,7 @@ def _scenario_row(who: str, name: str, f: dict, failed: list[str]) -> dict:
             "min gap (m)": f["min_gap"], "mean \\|jerk\\| (m/s³)": f["mean_abs_jerk"],
             "RMS jerk 10 Hz (m/s³)": f["rms_jerk_10hz"],
             "max stop distance (m)": f.get("max_stop_distance", np.nan),
+            "max speed (m/s)": f["max_speed"], "over limit (%)": f["over_limit_pct"],
             "failed": ", ".join(failed) or "-"}
 
 
@@ -128,6 +151,8 @@ def _run_row(r: dict, names, bar: float, stress) -> dict:
         "signal_matrix reds, crossed %, max stop (m)": (
             f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}"
             if sm else ""),
+        "max speed, test (m/s)": max((figures_of(n, r).get("max_speed", np.nan)
+                                      for n in TEST_SCENARIOS), default=np.nan),
         "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
         "competent (stress)": not stress_failed and all(n in v for n in stress),
         "failed checks": "; ".join(test_failed + stress_failed) or "-"}
@@ -296,11 +321,13 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"scenario ({', '.join(TEST_SCENARIOS)}): no collision, no red violation, shield share "
         f"under {SHIELD_SHARE:g} % of steps; with a signal, where the FV stands at red with no "
         f"vehicle ahead it stands at most {STOP_SHORT:g} m before the stop line (`stop_distance`); "
+        f"the FV never drives more than {OVER_LIMIT:g} % above its speed limit (`over_limit`; a "
+        "follower entering faster is judged once it is down to the limit); "
         f"on hard_brake min gap ≥ {MIN_GAP:g} m, accelerations within [-4, 2] m/s² and a lower mean "
         f"\\|jerk\\| than **IDM without the shield** ({bar:.3f} m/s³); on signal_matrix every case "
         "crosses. On the stress scenarios (scenarios/stress, never trained on): no collision, no "
-        f"red violation, every signal case crosses, stands at most {STOP_SHORT:g} m short, shield "
-        f"share under {SHIELD_SHARE_STRESS:g} %. A shield step is one where the shield lowered "
+        f"red violation, every signal case crosses, stands at most {STOP_SHORT:g} m short, within "
+        f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. A shield step is one where the shield lowered "
         "the command by more than 0.1 m/s² (docs/model.md). The bars are "
         "`sicontrol.experiments.competence`.", "",
         "## IDM with and without the shield", "",
