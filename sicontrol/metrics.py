@@ -85,14 +85,19 @@ def stop_distance(traj: pd.DataFrame, influence: pd.Series) -> pd.Series:
 
 def over_limit(traj: pd.DataFrame, v_limit: pd.Series) -> pd.Series:
     """Per case, the FV's largest speed above its speed limit (m/s; `v_limit` per case), counted
-    from its first step at or under the limit: a follower entering faster is judged once it is
-    down to the limit, one that never gets there by its whole excess. 0 where it never exceeds it.
-    """
+    from its first step at or under the limit, or, for a follower that enters faster and never
+    gets down to it, from its slowest step (so one that settles at 15.05 m/s under a 15 m/s limit
+    is 0.05 over, one that settles at 17 is 2 over). 0 where it never exceeds the limit."""
+    case = traj["case"].to_numpy()
     v = traj["fv_v"].to_numpy(dtype=float)
     lim = traj["case"].map(v_limit).to_numpy(dtype=float)
-    under = pd.Series(v <= lim, index=traj.index).groupby(traj["case"], sort=True).cummax()
-    counted = under.to_numpy() | ~_per_case(traj, v <= lim, "any").reindex(traj["case"]).to_numpy()
-    excess = np.where(counted, np.maximum(v - lim, 0.0), 0.0)
+    pos = traj.groupby("case", sort=False).cumcount().to_numpy()
+    rows = pd.DataFrame({"case": case, "pos": pos, "v": v, "under": v <= lim})
+    first_under = rows[rows["under"]].groupby("case")["pos"].min()
+    slowest = rows.loc[rows.groupby("case")["v"].idxmin(), ["case", "pos"]].set_index("case")["pos"]
+    start = first_under.reindex(slowest.index).fillna(slowest).to_numpy()
+    start_of_row = pd.Series(start, index=slowest.index).reindex(case).to_numpy()
+    excess = np.where(pos >= start_of_row, np.maximum(v - lim, 0.0), 0.0)
     return _per_case(traj, excess, "max")
 
 

@@ -76,13 +76,15 @@ def test_over_limit_by_hand():
     from sicontrol.metrics import over_limit
 
     traj = pd.DataFrame({
-        "case": [0, 0, 0, 0, 1, 1, 1, 2, 2],
-        # case 0 enters at 20 m/s: its 16 before it first gets down to the limit does not count,
-        # its 15.6 after does; case 1 never exceeds 15; case 2 never gets down to it: all of 3 counts
-        "fv_v": [20.0, 16.0, 14.0, 15.6, 10.0, 12.0, 11.0, 18.0, 17.0],
+        "case": [0, 0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3],
+        # limit 15. Case 0 enters at 20: its 16 before it first gets down to 15 does not count,
+        # its 15.6 after does; case 1 never exceeds 15; case 2 never gets down to 15: counted
+        # from its slowest step, 15.05, then 15.3; case 3 settles at 17 after 19: 2 over
+        "fv_v": [20.0, 16.0, 14.0, 15.6, 10.0, 12.0, 11.0, 18.0, 15.05, 15.3, 19.0, 17.0, 17.0],
     })
-    got = over_limit(traj, pd.Series(15.0, index=[0, 1, 2]))
-    assert got.loc[0] == pytest.approx(0.6) and got.loc[1] == 0.0 and got.loc[2] == pytest.approx(3.0)
+    got = over_limit(traj, pd.Series(15.0, index=[0, 1, 2, 3]))
+    assert got.loc[0] == pytest.approx(0.6) and got.loc[1] == 0.0
+    assert got.loc[2] == pytest.approx(0.3) and got.loc[3] == pytest.approx(2.0)
 
 
 def test_max_speed_and_the_speed_bar_against_kinematics(tmp_path):

@@ -4,9 +4,9 @@ docs/results.md, with IDM measured beside it with and without the shield.
 The bars (a policy is competent when every check of every test scenario passes, deterministically
 evaluated):
 - every scenario: no collision, no red violation, shield share under 2 % of steps (5 % on the
-  stress scenarios); with a signal: where the FV stands at red with no vehicle ahead it stands at
-  most 5 m before the stop line (`stop_distance`); the FV never drives more than 10 % above its
-  speed limit (`over_limit`: a follower entering faster is judged once it is down to the limit);
+  stress scenarios), never more than 10 % above the speed limit (`over_limit`: a follower
+  entering faster is judged from when it is down to the limit, or its slowest); with a signal: where the FV
+  stands at red with no vehicle ahead it stands at most 5 m before the stop line (`stop_distance`);
 - hard_brake: min gap >= 1.5 m, accelerations within [a_min, a_max] = [-4, 2] m/s^2, and a lower
   mean |jerk| than IDM *without* the shield (the comfort bar: "smoother than IDM");
 - signal_matrix and every signal scenario of scenarios/stress: every case crosses the stop line.
@@ -30,7 +30,7 @@ SHIELD_SHARE = 2.0  # % of steps, test scenarios
 SHIELD_SHARE_STRESS = 5.0  # % of steps, stress scenarios
 STOP_SHORT = 5.0  # m: the farthest a FV may stand before the line at red with nothing ahead
 ACCEL_LIMITS = (-4.0, 2.0)  # m/s^2
-OVER_LIMIT = 10.0  # % of vehicle.v_limit: the most a FV may drive above its speed limit
+OVER_LIMIT = 10.0  # % of vehicle.v_limit: the most a FV may drive above it (an enforcement tolerance)
 IDM_BASELINES = ("idm", "idm:shield=off")  # with the shield (the scenarios') and without
 CROSSES = "every case crosses"  # the check's name (model selection's U reads it)
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
