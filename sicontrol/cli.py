@@ -441,27 +441,32 @@ def _train_grid(algos, seeds, configs, rewards, scenario, timesteps, backend, wo
         else:
             console.print(f"{r['status']}: {tag}")
 
+    signalled: list[bool] = []
+
     def stopping() -> None:
+        signalled.append(True)
         err_console.print("stopping: runs in training save a checkpoint, a run being evaluated "
                           "finishes, queued runs do not start")
 
     results = run_grid(tasks, backend, workers, address, on_result=report, on_stop=stopping)
     stopped = [r for r in results if r["status"] in STOPPED]
-    if stopped:
+    if stopped or signalled:
         done = sum(r["status"] not in STOPPED + ("failed",) for r in results)
-        console.print(f"interrupted: {done} of {len(results)} run(s) finished, {len(stopped)} not; "
-                      f"run the same command again to go on")
+        console.print(f"interrupted: {done} of {len(results)} run(s) finished, "
+                      f"{len(results) - done} not; run the same command again to go on")
         raise typer.Exit(130)
     from sicontrol.experiments.results import build_page, load_grid
     references = reference_rows()
-    agg = aggregate(results + references)
+    # the finished runs as the page reads them (a run evaluated by older code measured anew)
+    loaded = load_grid(grid_dir)
+    agg = aggregate(loaded + references)
     if not agg.empty:
         write_csv(grid_dir / "aggregate.csv", agg)
         wide = wide_table(agg)
         write_csv(grid_dir / "aggregate_wide.csv", wide)
         print_table(wide, f"{grid_dir.name}: mean [95% bootstrap CI] and IQM over seeds",
                     max_rows=len(wide))
-    page = build_page(grid_dir, grid_dir / "report.md", load_grid(grid_dir), references)
+    page = build_page(grid_dir, grid_dir / "report.md", loaded, references)
     failed = [r for r in results if r["status"] == "failed"]
     console.print(f"{len(results) - len(failed)} of {len(results)} run(s) finished; "
                   f"results in {grid_dir}/aggregate.csv and {page}")
@@ -480,9 +485,9 @@ def _results_page(grid_dir: Path, out: Path | None, arms: list[Path]) -> None:
     command = " ".join(["sictl sweep results", str(grid_dir), "--out", str(out)]
                        + [f"--model {a}" for a in arms])
     with progress_bar("runs evaluated by older code", unit="runs") as bar:
-        task = bar.add_task("measuring anew", total=None)
+        task = bar.add_task("measuring anew", total=None, visible=False)
         results = load_grid(grid_dir, progress=lambda done, total: bar.update(
-            task, completed=done, total=total))
+            task, completed=done, total=total, visible=True))
     with err_console.status(f"measuring IDM and the grid's statistics for {out}"):
         page = build_page(grid_dir, out, results, command=command, arms=arms)
     console.print(f"wrote {page}")

@@ -118,82 +118,93 @@ def test_grid_killed_midway_and_rerun_completes(tmp_path):
     assert (grid / "report.md").exists() and (grid / "report_figures" / "profiles.png").exists()
 
 
-def _children(pid: int) -> set[int]:
-    """The live processes whose parent is `pid` (Linux /proc)."""
+def _stat(pid: int) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command name (state first), None if gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def _workers(pid: int) -> set[int]:
+    """The live multiprocessing workers of process `pid` (not its resource tracker)."""
     kids = set()
     for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            kids.add(int(stat.parent.name))
+        fields = _stat(int(stat.parent.name))
+        if fields and int(fields[1]) == pid and fields[0] != "Z":
+            cmd = Path(stat.parent, "cmdline").read_bytes()
+            if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
+                kids.add(int(stat.parent.name))
     return kids
 
 
 def _alive(pids: set[int]) -> set[int]:
-    alive = set()
-    for pid in pids:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            alive.add(pid)
-    return alive
+    return {p for p in pids if (f := _stat(p)) is not None and f[0] != "Z"}
+
+
+def _decisions(run: Path) -> int:
+    state = run / "checkpoints" / "state.json"
+    return json.loads(state.read_text())["num_timesteps"] if state.exists() else -1
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(tmp_path):
     cfg = small_config(tmp_path, steps=3000)
-    cmd = [sys.executable, "-m", "sicontrol.cli", "sweep", "train", "--algo", "ddpg", "--seeds", "0-2",
-           "--config", str(cfg), "--workers", "2", "--name", "g"]
+    for name, steps in (("short", 150), ("long", 100000)):
+        (tmp_path / f"{name}.yaml").write_text(
+            cfg.read_text().replace("total_timesteps: 3000", f"total_timesteps: {steps}"))
     grid = tmp_path / "runs" / "g"
     runs = [grid / f"ddpg-ddpg-seed{s}" for s in range(3)]
 
-    def start():
-        proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True, env=cli_env())
-        deadline = time.time() + 300
-        while time.time() < deadline and not all(
-                (r / "checkpoints" / "state.json").exists() for r in runs[:2]):
-            time.sleep(0.2)
-        time.sleep(3)  # training under way in both workers
-        return proc, _children(proc.pid)
+    def cmd(seeds, configs=(cfg,), name="g"):
+        return [sys.executable, "-m", "sicontrol.cli", "sweep", "train", "--algo", "ddpg",
+                "--seeds", seeds, *[a for c in configs for a in ("--config", str(c))],
+                "--workers", "2", "--name", name]
 
-    # The grid process killed alone (SIGKILL: no chance to stop its workers): the workers find
-    # it gone, checkpoint their runs and exit by themselves.
-    proc, workers = start()
-    assert len(workers) >= 2
+    def start(command, ready):
+        proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                env=cli_env())
+        deadline = time.time() + 300
+        while time.time() < deadline and not ready():
+            time.sleep(0.2)
+        return proc, _workers(proc.pid)
+
+    # The grid process killed alone (SIGKILL: no chance to stop its workers) while one worker
+    # trains and the other, its short run finished, waits for work: the training one finds it
+    # gone, checkpoints its run and exits; the idle one exits.
+    quick, slow = (tmp_path / "runs" / "k" / f"ddpg-{n}-seed0" for n in ("short", "long"))
+    proc, workers = start(cmd("0", (tmp_path / "long.yaml", tmp_path / "short.yaml"), "k"),
+                          lambda: (quick / "result.json").exists() and _decisions(slow) > 0)
+    assert len(workers) == 2
     proc.kill()
     proc.wait()
     deadline = time.time() + 120
     while time.time() < deadline and _alive(workers):
         time.sleep(0.5)
     assert not _alive(workers)
-    for run in runs[:2]:
-        assert not (run / "result.json").exists()
-        assert json.loads((run / "checkpoints" / "state.json").read_text())["num_timesteps"] > 0
-    assert not runs[2].exists()  # the queued run never started
-    # SIGTERM to the grid process alone (as `kill` or a scheduler sends it): a clean stop
-    proc, workers = start()
+    assert (slow / "timing.csv").exists()  # written by a run that returned, not one killed
+    assert not (slow / "result.json").exists() and 0 < _decisions(slow) < 100000
+    # SIGTERM to the grid process alone (as `kill` or a scheduler sends it): a clean stop while
+    # both workers train, seed 2 queued
+    proc, workers = start(cmd("0-2"), lambda: _decisions(runs[0]) > 0 and _decisions(runs[1]) > 0)
+    assert len(workers) == 2
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=180)
     assert proc.returncode == 130, err
-    assert "stopping" in err and "interrupted: 0 of 3 run(s) finished" in out, out
+    assert "stopping" in err and "interrupted: 0 of 3 run(s) finished, 3 not" in out, out
     assert "Traceback" not in err and not _alive(workers)
     assert not runs[2].exists() and not (grid / "aggregate.csv").exists()
-    steps = [json.loads((r / "checkpoints" / "state.json").read_text())["num_timesteps"]
-             for r in runs[:2]]
-    assert all(0 < s < 3000 for s in steps)
+    assert all(0 < _decisions(r) < 3000 and (r / "timing.csv").exists() for r in runs[:2])
     # ... and the same command goes on to the end, every run's episodes counted once
-    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900, env=cli_env())
+    r = subprocess.run(cmd("0-2"), cwd=tmp_path, capture_output=True, text=True, timeout=900,
+                       env=cli_env())
     assert r.returncode == 0, r.stderr
     for run in runs:
         assert json.loads((run / "result.json").read_text())["status"] == "finished"
         progress = pd.read_csv(run / "progress.csv")
         assert progress["episode"].tolist() == list(range(1, len(progress) + 1))
-        assert json.loads((run / "checkpoints" / "state.json").read_text())["num_timesteps"] == 3000
+        assert _decisions(run) == 3000
 
 
 def test_ray_backend_runs_a_two_run_grid(tmp_path, monkeypatch):

@@ -23,7 +23,8 @@ import yaml
 
 from sicontrol.experiments.competence import (COMFORT_SCENARIO, FIGURES, IDM_BASELINES, MIN_GAP,
                                               OVER_LIMIT, SHIELD_SHARE, SHIELD_SHARE_STRESS, STOP_SHORT,
-                                              TEST_SCENARIOS, checks, figures_of, stress_scenarios)
+                                              SIGNAL_FIGURES, TEST_SCENARIOS, checks, figures_of,
+                                              stress_scenarios)
 from sicontrol.inputs import InputError
 from sicontrol.runs import cpu_model, git_commit, write_csv, write_text
 
@@ -44,6 +45,8 @@ def load_grid(grid_dir: Path, progress: Callable[[int, int], None] | None = None
     files = sorted(grid_dir.glob("*/result.json"))
     results = [json.loads(f.read_text()) for f in files]
     stale = [i for i, r in enumerate(results) if _stale(r)]
+    if stale and progress is not None:
+        progress(0, len(stale))
     for done, i in enumerate(stale, 1):
         results[i].update(run_metrics(files[i].parent))
         write_text(files[i], json.dumps(results[i], indent=1))
@@ -60,8 +63,11 @@ def _stale(result: dict) -> bool:
     """A finished run's figures miss one of the current measures."""
     if result.get("status", "finished") not in FINISHED:
         return False
-    scenarios = {k.rsplit("/", 1)[0] for k in result if k.endswith("/cases")}
-    return any(f"{s}/{fig}" not in result for s in scenarios for fig in FIGURES)
+    from sicontrol.experiments.training_grid import eval_scenarios
+
+    def wanted(s: str) -> tuple[str, ...]:
+        return FIGURES + SIGNAL_FIGURES if f"{s}/crossed_pct" in result else FIGURES
+    return any(f"{s}/{fig}" not in result for s in eval_scenarios() for fig in wanted(s))
 
 
 def machine() -> str:
@@ -151,8 +157,8 @@ def _run_row(r: dict, names, bar: float, stress) -> dict:
         "signal_matrix reds, crossed %, max stop (m)": (
             f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}"
             if sm else ""),
-        "max speed, test (m/s)": max((figures_of(n, r).get("max_speed", np.nan)
-                                      for n in TEST_SCENARIOS), default=np.nan),
+        "max speed, test (m/s)": np.nanmax([figures_of(n, r).get("max_speed", np.nan)
+                                            for n in TEST_SCENARIOS]),
         "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
         "competent (stress)": not stress_failed and all(n in v for n in stress),
         "failed checks": "; ".join(test_failed + stress_failed) or "-"}

@@ -134,37 +134,62 @@ def run_task(task: GridTask, stop: Callable[[], bool] | None = None) -> dict:
                 "traceback": traceback.format_exc(limit=5)}
 
 
-# A local grid worker's state: the grid's stop event, and whether its grid process is gone.
+# A local grid worker's state: the grid's stop event, its grid process, whether a run is in hand
+# and whether the worker itself was signalled.
 _worker: dict = {}
 
 
 def _start_worker(stop_event, parent: int) -> None:
-    """A local grid worker: Ctrl-C reaches it only where training catches it (`Interrupt`), so a
-    terminal's Ctrl-C never kills it between runs or in an evaluation; a thread watches for its
-    grid process to be gone (then the run in training checkpoints and the worker exits)."""
+    """A local grid worker. Outside training (`Interrupt` catches them there) a terminal's Ctrl-C
+    is ignored and a SIGTERM (a scheduler's, sent to every process of the job) asks the worker to
+    stop like the grid's event, a second one at once: neither kills it between runs or in an
+    evaluation, which would break the pool. A thread watches for the grid process to be gone:
+    then the run in hand stops at a checkpoint, and an idle worker exits at once."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _worker.update(event=stop_event, orphaned=False)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _worker.update(event=stop_event, parent=parent, busy=False, signalled=False)
 
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(0.5)
-        _worker["orphaned"] = True
+        if not _worker["busy"]:
+            os._exit(0)  # idle, waiting for a run nobody will send
 
     threading.Thread(target=watch, daemon=True).start()
 
 
+def _on_sigterm(signum, frame) -> None:
+    if _worker["signalled"]:
+        raise KeyboardInterrupt
+    _worker["signalled"] = True
+
+
+def _orphaned() -> bool:
+    return os.getppid() != _worker["parent"]
+
+
 def _worker_stop() -> bool:
-    return _worker["orphaned"] or _worker["event"].is_set()
+    return _worker["signalled"] or _orphaned() or _worker["event"].is_set()
 
 
 def _worker_task(task: GridTask) -> dict:
-    if _worker_stop():
-        result = {**asdict(task), "status": "not started"}
-    else:
-        result = run_task(task, stop=_worker_stop)
-    if _worker["orphaned"]:
-        os._exit(0)  # nobody to report to; the run is at a checkpoint or finished
-    return result
+    _worker["busy"] = True
+    try:
+        if _worker_stop():
+            return _unstarted(task)
+        return run_task(task, stop=_worker_stop)
+    finally:
+        if _orphaned():
+            os._exit(0)  # nobody to report to; the run is at a checkpoint or finished
+        _worker["busy"] = False
+
+
+def _unstarted(task: GridTask) -> dict:
+    """A run a stopping grid did not start: as finished where it already was."""
+    result_file = task.run_dir / "result.json"
+    if result_file.exists():
+        return {**json.loads(result_file.read_text()), "status": "skipped (finished)"}
+    return {**asdict(task), "status": "not started"}
 
 
 class _GridStop:
@@ -216,9 +241,11 @@ def run_grid(tasks: list[GridTask], backend: str = "local", workers: int = 2,
                 try:
                     results[i] = fut.result()
                 except CancelledError:
-                    results[i] = {**asdict(tasks[i]), "status": "not started"}
+                    results[i] = _unstarted(tasks[i])
                 except BaseException as exc:  # noqa: BLE001 - a killed worker process
-                    results[i] = {**asdict(tasks[i]), "status": "failed", "error": repr(exc)}
+                    # once stopping, a worker lost (a second signal) is a stopped run, not a fault
+                    status = "interrupted" if stop.event.is_set() else "failed"
+                    results[i] = {**asdict(tasks[i]), "status": status, "error": repr(exc)}
                 if on_result is not None:
                     on_result(results[i])
         return [results[i] for i in range(len(tasks))]

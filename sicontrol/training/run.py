@@ -100,9 +100,11 @@ class Interrupt:
     """Ctrl-C or SIGTERM during training asks for a checkpoint and a clean stop at the next
     decision; a second signal raises KeyboardInterrupt at once (the last complete checkpoint stands).
 
-    SIGTERM is what a cluster's scheduler sends at a job's time limit (Slurm, before SIGKILL).
-    `stop()`, where given, is asked at each decision too: a grid worker's stop (its grid stopping,
-    or its grid's process gone), which counts as no signal."""
+    SIGTERM is what a cluster's scheduler sends at a job's time limit (Slurm, before SIGKILL); it
+    is taken only where nothing else handles it (a Ray worker's handler, or a grid worker's, which
+    reaches training through `stop`, stays). `stop()`, where given, is asked at each decision too:
+    a grid worker's stop (its grid stopping, or its grid's process gone), which counts as no
+    signal."""
 
     SIGNALS = (_signal.SIGINT, _signal.SIGTERM)
 
@@ -122,6 +124,8 @@ class Interrupt:
 
     def __enter__(self) -> Interrupt:
         for sig in self.SIGNALS:
+            if sig == _signal.SIGTERM and _signal.getsignal(sig) is not _signal.SIG_DFL:
+                continue
             try:
                 self._old[sig] = _signal.signal(sig, self._handler)
             except ValueError:  # not the main thread: no signal to catch

@@ -103,16 +103,11 @@ class ModelSelection(BaseCallback):
         self.evaluated_at: int | None = None  # the decision count it ran at
 
     def _on_training_start(self) -> None:
-        state = self.run_dir / BEST_STATE
-        if state.exists():
-            saved = json.loads(state.read_text())
-            if "uncrossed" in saved:
-                self.best_key = ValidationScore(saved["failed_checks"], saved["uncrossed"],
-                                                saved["jerk"]).key
-            elif (self.run_dir / BEST).exists():
-                # A run from before the lexicographic order, whose score mixed J in (or lacked
-                # U): its best policy is evaluated again (deterministic: as when it was kept).
-                self.best_key = self._measure(self.run_dir / BEST).key
+        if (self.run_dir / BEST).exists():
+            # A resumed run's best policy is evaluated again, not taken at its saved score: the
+            # bars may have changed since it was kept (a run from before the speed bar, or the
+            # lexicographic order). Deterministic: with the same bars, the same key as then.
+            self.best_key = self._measure(self.run_dir / BEST).key
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
