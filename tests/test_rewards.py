@@ -140,6 +140,9 @@ def test_stop_short_costs_standing_far_back_at_red_with_nothing_ahead():
 def test_speed_and_collision():
     f = speed(probe_transition(fv_v=[14.0, 15.0, 18.0]), SpeedParams(v_limit=15.0))
     assert f.tolist() == pytest.approx([0.0, 0.0, -0.04])    # ((18-15)/15)^2 = 0.04
+    # exponent 1: linear, (16.5-15)/15 = 0.1 at 10 % over, where the paper's square gives 0.01
+    f = speed(probe_transition(fv_v=[15.0, 16.5, 18.0]), SpeedParams(v_limit=15.0, exponent=1.0))
+    assert f.tolist() == pytest.approx([0.0, -0.1, -0.2])
     assert collision(probe_transition(gap=[1.0, 0.0, -0.5]), NoParams()).tolist() == [0, -1, -1]
 
 

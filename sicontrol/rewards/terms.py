@@ -186,13 +186,15 @@ def jerk(tr: Transition, p: JerkParams) -> np.ndarray | float:
 
 class SpeedParams(TermParams):
     v_limit: PositiveFloat = Field(description="speed limit (m/s); paper 15")
+    exponent: PositiveFloat = Field(2.0, description="p in -((v - v_limit)/v_limit)^p; paper 2")
 
 
 @register_term("speed", SpeedParams, bounds=(-np.inf, 0.0))
 def speed(tr: Transition, p: SpeedParams) -> np.ndarray | float:
-    """f = -((v - v_limit)/v_limit)^2 when v > v_limit, else 0."""
+    """f = -((v - v_limit)/v_limit)^p when v > v_limit, else 0; the paper's p is 2."""
     v = tr.state.fv_v
-    return masked(v > p.v_limit, lambda v: -(((v - p.v_limit) / p.v_limit) ** 2), v)
+    # p = 2 is flat near the limit (0.01 at 10 % over); p = 1 charges the first m/s as much as later ones
+    return masked(v > p.v_limit, lambda v: -(((v - p.v_limit) / p.v_limit) ** p.exponent), v)
 
 
 class NoParams(TermParams):
