@@ -70,16 +70,19 @@ def _row(algo, jerk, reds=0, variant="default"):
             "signal_matrix/shield_pct": 0.0, "signal_matrix/min_gap": 400.0,
             "signal_matrix/max_decel": 3.0, "signal_matrix/max_accel": 2.0,
             "signal_matrix/mean_abs_jerk": 0.2, "signal_matrix/rms_jerk_10hz": 1.0,
-            "signal_matrix/crossed_pct": 100.0, "signal_matrix/max_stop_distance": 2.0}
+            "signal_matrix/crossed_pct": 100.0, "signal_matrix/max_stop_distance": 2.0,
+            "hard_brake/max_speed": 12.0, "hard_brake/over_limit_pct": 0.0,
+            "signal_matrix/max_speed": 15.0, "signal_matrix/over_limit_pct": 0.0}
 
 
 def test_score_matrices_by_hand():
     refs = [_row("idm-bare", 0.1, variant="reference"), _row("idm", 0.11, variant="reference")]
     runs = [_row("sac", 0.2), _row("sac", 0.01, reds=2)]
     sc = score_matrices(runs, refs, ["hard_brake", "signal_matrix"], None)
-    # hard_brake: 5 checks without the comfort one, all pass; signal_matrix: 5 checks (no
-    # collision, no red, shield, stands <= 5 m, every case crosses): the second run fails one
-    assert sc["compliance"]["sac"].tolist() == [[1.0, 1.0], [1.0, 0.8]]
+    # hard_brake: 6 checks without the comfort one, all pass; signal_matrix: 6 checks (no
+    # collision, no red, shield, speed limit, stands <= 5 m, every case crosses): the second run
+    # fails one
+    assert np.allclose(sc["compliance"]["sac"], [[1.0, 1.0], [1.0, 5 / 6]])
     # smoothness: bare IDM's jerk over the run's, capped
     assert sc["smoothness"]["sac"][:, 0].tolist() == pytest.approx([0.5, SMOOTHNESS_CAP])
     assert sc["smoothness"]["sac"][:, 1].tolist() == pytest.approx([1.0, 1.0])
