@@ -27,9 +27,11 @@ terms:
   jerk:
     weight: 20.0
     params: {a_min: -4.0, a_max: 2.0, accel: applied, exponent: 1.0}
+  # Linear over the limit (the paper squares it): with the square, 10 % over costs 0.01 and every
+  # DDPG run of grid 16 drove more than 10 % over the limit (docs/training.md, issue 11).
   speed:
     weight: 20.0
-    params: {v_limit: 15.0}
+    params: {v_limit: 15.0, exponent: 1.0}
   collision:
     weight: 50.0
     params: {}
@@ -40,10 +42,11 @@ terms:
     weight: 50.0
     params: {}
   # Standing at red short of the line costs linearly (the signal term's log-normal tail is flat
-  # there): policies without it stood a median 15-25 m short (docs/training.md, issue 11).
+  # there): policies without it stood a median 15-25 m short (docs/training.md, issue 11). Full cost
+  # from 5 m beyond s0 (scale 20 left 9 of 10 runs of each algorithm standing 5-12 m short, grid 16).
   stop_short:
     weight: 3.0
-    params: {s0: 2.0, scale: 20.0, v_stand: 1.0, influence_distance: 200.0}
+    params: {s0: 2.0, scale: 5.0, v_stand: 1.0, influence_distance: 200.0}
   shield:
     weight: 5.0
     params: {}
