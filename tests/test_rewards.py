@@ -221,6 +221,12 @@ STOP = """terms:
     (STOP.format(scale="-1.0", v=1.0), "terms.stop_short.params.scale", "greater than 0"),
     (STOP.format(scale=".nan", v=1.0), "terms.stop_short.params.scale", "finite"),
     (STOP.format(scale="20.0", v=0.0), "terms.stop_short.params.v_stand", "greater than 0"),
+    (GOOD.replace("ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}",
+                  "speed: {weight: 20, params: {v_limit: 15.0, exponent: 40}}"),
+     "terms.speed.params.exponent", "less than or equal to 4"),
+    (GOOD.replace("ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}",
+                  "jerk: {weight: 1, params: {a_min: -4, a_max: 2, accel: applied, exponent: 0}}"),
+     "terms.jerk.params.exponent", "greater than 0"),
 ])
 def test_bad_rewards_files(tmp_path, cli, text, field, words):
     p = tmp_path / "r.yaml"

@@ -17,6 +17,8 @@ from sicontrol.rewards.registry import TermParams, register_term
 from sicontrol.signal import AMBER, RED
 from sicontrol.simulator import Transition
 
+MAX_EXPONENT = 4.0  # the largest exponent the jerk and speed terms accept
+
 LeaderChoice = Literal["real", "effective"]
 AccelChoice = Literal["applied", "proposed"]
 
@@ -155,7 +157,8 @@ class ComfortParams(TermParams):
 
 
 class JerkParams(ComfortParams):
-    exponent: PositiveFloat = Field(description="p in -(|j|/j_max)^p; paper 1/4")
+    # Bounded: x = |j|/j_max <= 1, so a large p would make every jerk nearly free.
+    exponent: PositiveFloat = Field(le=MAX_EXPONENT, description="p in -(|j|/j_max)^p; paper 1/4")
 
 
 @register_term("acceleration", ComfortParams, bounds=(-1.0, 0.0))
@@ -186,7 +189,9 @@ def jerk(tr: Transition, p: JerkParams) -> np.ndarray | float:
 
 class SpeedParams(TermParams):
     v_limit: PositiveFloat = Field(description="speed limit (m/s); paper 15")
-    exponent: PositiveFloat = Field(2.0, description="p in -((v - v_limit)/v_limit)^p; paper 2")
+    # Bounded: a large p gives absurd penalties far over the limit and none just over it.
+    exponent: PositiveFloat = Field(2.0, le=MAX_EXPONENT,
+                                    description="p in -((v - v_limit)/v_limit)^p; paper 2")
 
 
 @register_term("speed", SpeedParams, bounds=(-np.inf, 0.0))
