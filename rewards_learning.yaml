@@ -6,7 +6,8 @@ description: >
   with the virtual stop-line vehicle), stop_short (standing at red more than 2 m before the line
   with nothing ahead costs linearly), shield (each step the shield has to override the policy costs)
   and shield_margin (approaching the shield's zone costs gradually); the speed-limit weight is 20
-  (paper 2: agents raced a green at 21 m/s and then ran the red); the jerk term penalises |j|
+  (paper 2: agents raced a green at 21 m/s and then ran the red) and the speed term is linear
+  above the limit (paper: squared, which let every policy of one grid speed); the jerk term penalises |j|
   linearly (exponent 1, weight 20) instead of the paper's fourth root, which costs any change almost
   the same whatever its size and so does not lower the mean |jerk|.
 collision_term: collision

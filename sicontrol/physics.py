@@ -26,7 +26,10 @@ def time_to_collision(gap: np.ndarray, v_follower: np.ndarray, v_leader: np.ndar
     """TTC = gap / (v_FV - v_LV) when closing (v_FV > v_LV), +inf otherwise (s)."""
     closing = v_follower - v_leader
     is_closing = closing > 0
-    return np.where(is_closing, np.maximum(gap, 0.0) / np.where(is_closing, closing, 1.0), np.inf)
+    # A closing speed of a few ulps overflows the quotient to +inf, which is the TTC's right value.
+    with np.errstate(over="ignore"):
+        return np.where(is_closing, np.maximum(gap, 0.0) / np.where(is_closing, closing, 1.0),
+                        np.inf)
 
 
 def stopping_sight_distance(v: np.ndarray, reaction_time: np.ndarray | float,

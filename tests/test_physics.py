@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 
@@ -35,6 +37,15 @@ def test_ttc_only_when_closing():
                             np.array([10.0, 10.0, 10.0]))
     assert ttc[0] == pytest.approx(4.0)
     assert np.isinf(ttc[1]) and np.isinf(ttc[2])
+
+
+def test_ttc_of_a_vanishing_closing_speed_is_inf_without_a_warning():
+    # 20 m / 5e-324 m/s overflows: the quotient's limit, +inf, is the TTC; grids printed
+    # "overflow encountered in divide" for it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ttc = time_to_collision(np.array([20.0]), np.array([5e-324]), np.array([0.0]))
+    assert np.isposinf(ttc[0])
 
 
 def test_ssd_and_safe_distance_paper_numbers():
