@@ -26,7 +26,7 @@ terms:
     params: {a_min: -4.0, a_max: 2.0, accel: applied, exponent: 1.0}
   speed:
     weight: 20.0
-    params: {v_limit: 15.0}
+    params: {v_limit: 15.0, exponent: 1.0}
   collision:
     weight: 50.0
     params: {}
@@ -40,7 +40,7 @@ terms:
   # there): policies without it stood a median 15-25 m short (docs/training.md, issue 11).
   stop_short:
     weight: 3.0
-    params: {s0: 2.0, scale: 20.0, v_stand: 1.0, influence_distance: 200.0}
+    params: {s0: 2.0, scale: 5.0, v_stand: 1.0, influence_distance: 200.0}
   shield:
     weight: 5.0
     params: {}

@@ -7,7 +7,8 @@ description: >
   with nothing ahead costs linearly), shield (each step the shield has to override the policy costs)
   and shield_margin (approaching the shield's zone costs gradually); the speed-limit weight is 20
   (paper 2: agents raced a green at 21 m/s and then ran the red) and the speed term is linear
-  above the limit (paper: squared, which let every policy of one grid speed); the jerk term penalises |j|
+  above the limit (paper: squared; with it every DDPG run of grid 16 drove more than 10 % over
+  the limit); the jerk term penalises |j|
   linearly (exponent 1, weight 20) instead of the paper's fourth root, which costs any change almost
   the same whatever its size and so does not lower the mean |jerk|.
 collision_term: collision
@@ -44,7 +45,8 @@ terms:
     params: {}
   # Standing at red short of the line costs linearly (the signal term's log-normal tail is flat
   # there): policies without it stood a median 15-25 m short (docs/training.md, issue 11). Full cost
-  # from 5 m beyond s0 (scale 20 left 9 of 10 runs of each algorithm standing 5-12 m short, grid 16).
+  # from 5 m beyond s0 (with scale 20, 9 of 10 runs of each algorithm of grid 16 stood more than
+  # 5 m short somewhere).
   stop_short:
     weight: 3.0
     params: {s0: 2.0, scale: 5.0, v_stand: 1.0, influence_distance: 200.0}

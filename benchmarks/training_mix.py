@@ -2,13 +2,15 @@
 
 Each case is driven by a controller (IDM by default, so the count does not depend on a policy) and
 counted at two moments:
-- an amber onset while the FV is upstream of the line: its distance to the line (m), and whether
-  the road to the line is free then (no LV between the FV and the line: gap >= d_tl);
+- an amber onset while the FV is upstream of the line: its distance to the line (m), whether the
+  road to the line is free then (no LV between the FV and the line: gap >= d_tl), and whether the
+  case has a stand at red with nothing ahead (an LV ahead at the onset may go through the red and
+  leave the FV to stop for it alone);
 - a stand at red with nothing ahead (metrics.stop_distance is set).
-The table gives, per scenario, the cases, the amber onsets by distance band and the free-road ones
-among them, and the free-road red stops. docs/training.md ("What the training mix holds") quotes it.
+Per scenario and distance band the table reads "onsets (free at the onset / case stands free)",
+then the free-road red stops. docs/training.md ("standing short after an amber stop") quotes it.
 
-Run:  .venv/bin/python benchmarks/training_mix.py training signal_matrix pairs_test
+Run:  .venv/bin/python benchmarks/training_mix.py training signal_matrix pairs_test stress/long_cycle
 """
 
 from __future__ import annotations
@@ -28,13 +30,13 @@ BANDS = [0.0, 20.0, 40.0, 90.0, 150.0, np.inf]  # m to the line at the amber ons
 
 
 def amber_onsets(traj: pd.DataFrame) -> pd.DataFrame:
-    """One row per amber onset with the FV upstream of the line: case, d_tl (m), fv_v (m/s), free."""
+    """One row per amber onset with the FV upstream of the line: case, d_tl (m), free."""
     phase = traj["tl"].to_numpy()
     amber = PHASE_LABELS[AMBER]
     same_case = traj["case"].to_numpy()[1:] == traj["case"].to_numpy()[:-1]
     starts = np.r_[False, (phase[1:] == amber) & ((phase[:-1] != amber) | ~same_case)]
     starts |= np.r_[True, ~same_case] & (phase == amber)  # a case entered during the amber
-    on = traj.loc[starts & (traj["fv_x"].to_numpy() < 0), ["case", "d_tl", "fv_v", "gap"]]
+    on = traj.loc[starts & (traj["fv_x"].to_numpy() < 0), ["case", "d_tl", "gap"]]
     return on.assign(free=on["gap"] >= on["d_tl"]).drop(columns="gap")
 
 
@@ -42,12 +44,14 @@ def mix_row(name: str, controller: str) -> dict:
     cases = load_cases(name).cases
     traj = rollout(cases, make_controller(controller)).trajectories
     onsets = amber_onsets(traj)
+    stands_free = summarize(traj, cases)["stop_distance"].notna()
+    onsets["stands_free"] = onsets["case"].map(stands_free).to_numpy(dtype=bool)
     band = pd.cut(onsets["d_tl"], BANDS, right=False)
     row: dict = {"scenario": name, "cases": len(cases), "amber onsets": len(onsets)}
     for interval, group in onsets.groupby(band, observed=False):
         label = f"{interval.left:.0f}-{interval.right:.0f} m"
-        row[label] = f"{len(group)} ({int(group['free'].sum())} free)"
-    row["free-road red stops"] = int(summarize(traj, cases)["stop_distance"].notna().sum())
+        row[label] = f"{len(group)} ({int(group['free'].sum())}/{int(group['stands_free'].sum())})"
+    row["free-road red stops"] = int(stands_free.sum())
     return row
 
 

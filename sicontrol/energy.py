@@ -169,7 +169,7 @@ def ev_battery_power(v: np.ndarray, a: np.ndarray, p: EnergyArrays) -> np.ndarra
               + p.ev_m * G * np.cos(theta) * p.ev_cr / 1000.0 * (p.ev_c1 * v + p.ev_c2)
               + 0.5 * p.rho * p.ev_af * p.ev_cd * v * v
               + p.ev_m * G * np.sin(theta)) * v / 1000.0
-    # |a| of a few ulps overflows lambda/|a|: exp(-inf) = 0 is the limit
+    # a subnormal |a| (IDM's approach to rest) overflows lambda/|a|: exp(-inf) = 0 is the limit
     with np.errstate(divide="ignore", over="ignore"):
         eta_rb = np.where(a < 0, np.exp(-p.ev_lambda / np.abs(a)), 0.0)
     motor = np.where(wheels >= 0, wheels / p.ev_eta, wheels * eta_rb)

@@ -264,7 +264,8 @@ def surrogate_safety(traj: pd.DataFrame, ttc_threshold: float = TTC_THRESHOLD) -
     moving = dt > 0
     exposed = moving & (ttc >= 0) & (ttc <= ttc_threshold)
     closing = moving & (v > v_lv) & (gap > 0)
-    # the masked-out lanes of np.where may divide by 0 or overflow; their values are discarded
+    # np.where computes every lane: masked-out ones divide by 0, and a subnormal gap or speed
+    # overflows to inf (in a kept DRAC lane too: its limit)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         drac = np.where(closing, (v - v_lv) ** 2 / (2.0 * gap), 0.0)
         headway = np.where(moving & (v >= STOP_SPEED), gap / v, np.inf)

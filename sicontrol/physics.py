@@ -26,7 +26,7 @@ def time_to_collision(gap: np.ndarray, v_follower: np.ndarray, v_leader: np.ndar
     """TTC = gap / (v_FV - v_LV) when closing (v_FV > v_LV), +inf otherwise (s)."""
     closing = v_follower - v_leader
     is_closing = closing > 0
-    # A closing speed of a few ulps overflows the quotient to +inf, which is the TTC's right value.
+    # A subnormal closing speed (below ~1e-308 m/s) overflows the quotient to +inf, its limit.
     with np.errstate(over="ignore"):
         return np.where(is_closing, np.maximum(gap, 0.0) / np.where(is_closing, closing, 1.0),
                         np.inf)

@@ -4,6 +4,7 @@ Hand values use the documented vehicles (docs/model.md "Energy"); the arithmetic
 """
 
 import math
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -105,6 +106,16 @@ def test_vectorised_over_cases_and_steps():
         assert (power[i], fuel[i], ev[i]) == pytest.approx(energy(v[i], a[i]))
     assert np.array_equal(fuel_rate(car_wheel_power(v, a, P), P), fuel)
     assert np.array_equal(ev_battery_power(v, a, P), ev)
+
+
+def test_regeneration_at_a_vanishing_deceleration_is_zero_without_a_warning():
+    # lambda / |a| overflows for a subnormal |a| (IDM's approach to rest): its limit, eta_rb = 0,
+    # and a power equal to a = 0's (here traction: the resistances outweigh m a)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ev = ev_battery_power(np.array([5.0]), np.array([-5e-324]), P)
+    assert np.isfinite(ev[0])
+    assert ev[0] == pytest.approx(ev_battery_power(np.array([5.0]), np.array([0.0]), P)[0])
 
 
 def _one_case(tmp_path, energy_yaml: str = ""):

@@ -202,6 +202,17 @@ def test_every_term_stays_in_its_documented_range(s):
         assert np.all((f >= lo - 1e-12) & (f <= hi + 1e-12)), (spec.name, f)
 
 
+def test_the_eco_reward_is_the_learning_reward_plus_energy():
+    # docs/eco.md compares the two rewards' agents: any other difference would confound the energy term
+    def by_name(path):
+        return {spec.name: (weight, params) for spec, weight, params in load_rewards(path).terms}
+
+    learning, eco = by_name("rewards_learning.yaml"), by_name("rewards_eco.yaml")
+    assert set(eco) - set(learning) == {"energy"}
+    eco.pop("energy")
+    assert eco == learning
+
+
 GOOD = """terms:
   ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}
   collision: {weight: 50, params: {}}
