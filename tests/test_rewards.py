@@ -128,11 +128,13 @@ def test_stop_short_costs_standing_far_back_at_red_with_nothing_ahead():
                    {"d_tl": 250.0, "fv_x": -250.0}, {"d_tl": -3.0, "fv_x": 3.0},
                    {"d_tl": np.nan}):
         assert stop_short(probe_transition(**(free | change)), p)[0] == 0.0, change
-    # the shipped parameters (rewards_learning.yaml): standing below 1 m/s; 0.9 m/s 12 m back
+    # the shipped parameters (rewards_learning.yaml): standing below 1 m/s, full cost 5 m beyond
+    # s0 = 2 m; 0.9 m/s 4.5 m back: -(4.5 - 2)/5; 12 m back: capped at -1
     shipped = next(params for spec, _, params in load_rewards("rewards_learning.yaml").terms
                    if spec.name == "stop_short")
-    tr = probe_transition(phase=RED, fv_v=[0.9, 1.0], d_tl=12.0, fv_x=-12.0, gap=1000.0)
-    assert stop_short(tr, shipped).tolist() == pytest.approx([-0.5, 0.0])
+    tr = probe_transition(phase=RED, fv_v=[0.9, 1.0, 0.9], d_tl=[4.5, 4.5, 12.0],
+                          fv_x=[-4.5, -4.5, -12.0], gap=1000.0)
+    assert stop_short(tr, shipped).tolist() == pytest.approx([-0.5, 0.0, -1.0])
     # the LV's rear exactly at the line (gap = d_tl) counts as nothing ahead
     assert stop_short(probe_transition(**(free | {"gap": 30.0})), p)[0] == -1.0  # (30 - 2)/20 > 1: capped
 
