@@ -63,6 +63,13 @@ def controllers():
     return out
 
 
+def change(label: str, new: float, base: float, unit: str) -> str:
+    """The difference, and as a percentage only where both are positive: a net EV energy of 0 or
+    below (regeneration outweighing traction on a short case) has no percentage."""
+    text = f"{label} {new - base:+.3g} {unit}"
+    return text + f" ({100 * (new / base - 1):+.1f} %)" if new > 0 and base > 0 else text
+
+
 def evaluate(out: Path) -> None:
     import matplotlib.pyplot as plt
 
@@ -103,7 +110,12 @@ def evaluate(out: Path) -> None:
             cells = []
             for col in columns:
                 v = g[col].to_numpy(dtype=float)
-                if len(v) > 1 and np.isfinite(v).all():
+                finite = v[np.isfinite(v)]
+                if not len(finite):  # undefined here (a travel time without a signal)
+                    cells.append("–")
+                elif len(finite) < len(v):  # a mean over the seeds where it is defined
+                    cells.append(f"{finite.mean():.3g} ({len(finite)} of {len(v)} seeds)")
+                elif len(v) > 1:
                     _, lo, hi = bootstrap(v[:, None], lambda x: x.mean(axis=0))
                     lo, hi = float(lo[0]), float(hi[0])
                     cells.append(f"{v.mean():.3g} [{lo:.3g}, {hi:.3g}]")
@@ -115,8 +127,10 @@ def evaluate(out: Path) -> None:
         savings = []
         if "ddpg-eco" in means.index:
             for other in means.index.drop("ddpg-eco"):
-                f = 100 * (means.loc["ddpg-eco"] / means.loc[other] - 1)
-                savings.append(f"{other}: fuel {f.iloc[0]:+.1f} %, EV {f.iloc[1]:+.1f} %")
+                savings.append(f"{other}: " + ", ".join(
+                    change(label, means.loc["ddpg-eco", col], means.loc[other, col], unit)
+                    for label, col, unit in (("fuel", "fuel (L/100 km)", "L/100 km"),
+                                             ("EV", "EV (kWh/100 km)", "kWh/100 km"))))
         md += [f"## {name}", "", *lines, "",
                "ddpg-eco (mean over seeds) against " + "; ".join(savings) if savings else "", "",
                f"![trade-off](tradeoff_{name}.png)", ""]
