@@ -148,8 +148,8 @@ def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] |
 
     max_decel is the magnitude of the strongest deceleration (m/s^2, >= 0); jerk statistics skip
     the initial row; steps counts simulated steps (rows after t = 0); stopped: the FV's speed fell
-    below 0.1 m/s upstream of the stop line within the signal's influence distance; max_speed,
-    v_limit (the case's vehicle.v_limit) and over_limit (above it, `over_limit`), all m/s. Then the
+    below 0.1 m/s upstream of the stop line within the signal's influence distance; has_signal:
+    the case has a signal (a stop line to cross); max_speed, v_limit (the case's vehicle.v_limit) and over_limit (above it, `over_limit`), all m/s. Then the
     energy, mobility and surrogate-safety measures (`research_measures`, TTC threshold
     `ttc_threshold` s).
     """
@@ -170,6 +170,7 @@ def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] |
     plan = PlanArrays.from_configs([c.scenario.signal for c in cases])
     # Without a signal there is no stop line to cross.
     crossed = crossing_times(traj).reindex(out.index).where(plan.has_signal)
+    out["has_signal"] = plan.has_signal
     out["crossed_at"] = crossed
     out["crossed_phase"] = ""
     influence = pd.Series([c.scenario.signal.influence_distance if c.scenario.signal else np.nan

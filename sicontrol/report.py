@@ -132,7 +132,9 @@ def _table_md(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, r in df.iterrows():
-        cells = [f"{v:.3g}" if isinstance(v, (float, np.floating)) else str(v) for v in r]
+        # a measure that is undefined here (a travel time without a signal) reads as a dash
+        cells = [("–" if np.isnan(v) else f"{v:.3g}") if isinstance(v, (float, np.floating))
+                 else str(v) for v in r]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -202,18 +204,19 @@ def build_report(sources: list[Source], out_dir: Path, scenario_name: str,
 def pooled_measures(summary: pd.DataFrame) -> dict[str, float]:
     """Energy, mobility and surrogate-safety measures pooled over the cases of a summary
     (`metrics.summarize`): consumption per distance as total energy over total distance; the share
-    of cases that cross the stop line (0 without a signal); travel time to the line and delay as
-    means over the cases that cross; stops, time stopped, TET and TIT as
-    means per case; DRAC as the maximum; headway and gap as the minimum; the shield's share of all
-    steps."""
+    of the cases with a signal that cross the stop line (NaN where no case has a signal); travel
+    time to the line and delay as means over the cases that cross; stops, time stopped, TET and
+    TIT as means per case; DRAC as the maximum; headway and gap as the minimum; the shield's share
+    of all steps."""
     crossing = summary[summary["crossed_at"].notna()]
+    signalled = int(summary["has_signal"].sum())
     nan = float("nan")
     distance = float(summary["distance_m"].sum())
     per_100km = 1e5 / distance if distance > 0 else nan
     return {
         "fuel (L/100 km)": float(summary["fuel_ml"].sum()) / 1000.0 * per_100km,
         "EV (kWh/100 km)": float(summary["ev_kwh"].sum()) * per_100km,
-        "crossed (%)": 100.0 * len(crossing) / max(len(summary), 1),
+        "crossed (%)": 100.0 * len(crossing) / signalled if signalled else nan,
         "travel time to line (s)": float(crossing["crossed_at"].mean()) if len(crossing) else nan,
         "delay (s)": float(crossing["delay_s"].mean()) if len(crossing) else nan,
         "stops per case": float(summary["stops"].mean()),

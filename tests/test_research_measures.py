@@ -91,6 +91,7 @@ def test_summarize_has_the_new_measures_with_the_threshold(tmp_path):
     sm4, sm2 = summarize(traj, cases), summarize(traj, cases, ttc_threshold=3.0)
     assert sm4["tet_s"].iloc[0] > sm2["tet_s"].iloc[0] > 0
     assert np.isnan(sm4["delay_s"].iloc[0])  # no signal: nothing to cross
+    assert not sm4["has_signal"].iloc[0]
     # the measures agree with the functions applied directly
     direct = surrogate_safety(traj).iloc[0]
     for col in ("tet_s", "tit_s2", "drac_max", "min_time_headway_s"):
@@ -105,7 +106,8 @@ def test_pooled_measures_by_hand():
         "crossed_at": [30.0, np.nan], "delay_s": [5.0, np.nan], "stops": [1, 0],
         "stopped_s": [4.0, 0.0], "red_violation": [False, False], "collision": [False, True],
         "min_gap": [3.0, 1.0], "tet_s": [2.0, 0.0], "tit_s2": [1.0, 0.0], "drac_max": [0.5, 2.0],
-        "min_time_headway_s": [1.2, 0.9], "shield_steps": [1, 3], "steps": [100, 300]})
+        "min_time_headway_s": [1.2, 0.9], "shield_steps": [1, 3], "steps": [100, 300],
+        "has_signal": [True, True]})
     m = pooled_measures(sm)
     # 100 mL over 1 km = 10 L/100 km; 0.2 kWh over 1 km = 20 kWh/100 km; the crossing case only
     assert m["fuel (L/100 km)"] == pytest.approx(10.0) and m["EV (kWh/100 km)"] == pytest.approx(20.0)
@@ -115,6 +117,12 @@ def test_pooled_measures_by_hand():
     assert m["collisions"] == 1 and m["min gap (m)"] == 1.0 and m["max DRAC (m/s²)"] == 2.0
     assert m["TET per case (s)"] == 1.0 and m["min time headway (s)"] == 0.9
     assert m["shield (%)"] == pytest.approx(1.0)
+    # a third case without a signal counts in neither share of crossing; with no signal at all
+    # there is no share (NaN, not 0 %), nor a travel time
+    three = pd.concat([sm, sm.iloc[[1]].assign(has_signal=False)], ignore_index=True)
+    assert pooled_measures(three)["crossed (%)"] == 50.0
+    none = pooled_measures(sm.assign(has_signal=False, crossed_at=np.nan, delay_s=np.nan))
+    assert np.isnan(none["crossed (%)"]) and np.isnan(none["travel time to line (s)"])
 
 
 def test_report_shows_the_research_measures_and_the_tradeoff(cli, tmp_path):
