@@ -1,16 +1,16 @@
 """Where does a policy's mean |jerk| come from? Its reversals against its steady changes.
 
 Each controller drives every case of a scenario deterministically (hard_brake by default). The
-applied acceleration's changes between physics steps, da, sum to the total variation that the
-mean |jerk| measures (mean |jerk| = sum |da| / dt / steps). A change is a *reversal* where its
-sign is opposite to that of the last nonzero change before it (an up after a down): a smooth
-brake-and-release has two or three, a controller that alternates its command decision by decision
-has one at every decision. The table gives, per controller, the mean |jerk| (m/s^3), the part of
-it from reversals and the number of reversals per minute. docs/training.md ("Smoothness on
-hard_brake") quotes it.
+mean |jerk| is, per case, the mean of |da| / dt over its steps after t = 0 (da: the change of the
+applied acceleration from the step before), then the mean over cases, as in the summary. A change
+is a *reversal* where its sign is opposite to that of the last nonzero change before it (an up
+after a down): a smooth brake-and-release has two or three, a controller that alternates its
+command decision by decision has one at every decision. The table gives, per controller, the mean
+|jerk| (m/s^3), the part of it from reversals and the number of reversals per minute.
+docs/training.md (the *rougher than bare IDM* failure mode) quotes it.
 
-Run:  .venv/bin/python benchmarks/action_reversals.py idm runs/grid17/*-seed*
-      (a controller spec such as `idm:shield=off`, or a run directory)
+Run:  .venv/bin/python benchmarks/action_reversals.py idm:shield=off runs/grid17/*-seed*
+      (a controller spec, or a run directory)
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from sicontrol.controllers import make_controller
 from sicontrol.rollout import rollout
@@ -46,15 +47,21 @@ def reversal_split(a: np.ndarray, case: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def measure(controller, scenario: str) -> dict[str, float]:
+    """Per case over its steps after t = 0, then the mean over cases, as the summary's
+    mean_abs_jerk and the competence figure are."""
     loaded = load_cases(scenario)
     traj = rollout(loaded.cases, controller).trajectories
-    a = traj["fv_a"].to_numpy(dtype=float)
     dt = loaded.scenario.dt
-    mag, rev = reversal_split(a, traj["case"].to_numpy())
-    steps = len(a)
-    minutes = steps * dt / 60.0
-    return {"mean |jerk|": mag.sum() / dt / steps, "from reversals": mag[rev].sum() / dt / steps,
-            "reversals per min": rev.sum() / minutes}
+    case = traj["case"].to_numpy()
+    mag, rev = reversal_split(traj["fv_a"].to_numpy(dtype=float), case)
+    moving = traj["t"].to_numpy() > 0
+    per_case = pd.DataFrame({"case": case[moving], "j": mag[moving] / dt,
+                             "rev_j": np.where(rev, mag, 0.0)[moving] / dt,
+                             "rev": rev[moving]}).groupby("case")
+    means = per_case[["j", "rev_j"]].mean().mean()
+    minutes = moving.sum() * dt / 60.0
+    return {"mean |jerk|": float(means["j"]), "from reversals": float(means["rev_j"]),
+            "reversals per min": float(per_case["rev"].sum().sum() / minutes)}
 
 
 def main() -> None:

@@ -110,12 +110,12 @@ def evaluate(out: Path) -> None:
             cells = []
             for col in columns:
                 v = g[col].to_numpy(dtype=float)
-                finite = v[np.isfinite(v)]
-                if not len(finite):  # undefined here (a travel time without a signal)
+                defined = v[~np.isnan(v)]  # inf is defined (a headway of a FV that never moves)
+                if not len(defined):  # undefined here (a travel time without a signal)
                     cells.append("–")
-                elif len(finite) < len(v):  # a mean over the seeds where it is defined
-                    cells.append(f"{finite.mean():.3g} ({len(finite)} of {len(v)} seeds)")
-                elif len(v) > 1:
+                elif len(defined) < len(v):  # a mean over the seeds where it is defined
+                    cells.append(f"{defined.mean():.3g} ({len(defined)} of {len(v)} seeds)")
+                elif len(v) > 1 and np.isfinite(v).all():
                     _, lo, hi = bootstrap(v[:, None], lambda x: x.mean(axis=0))
                     lo, hi = float(lo[0]), float(hi[0])
                     cells.append(f"{v.mean():.3g} [{lo:.3g}, {hi:.3g}]")
