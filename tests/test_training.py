@@ -195,6 +195,9 @@ def test_same_seed_same_results(cli, tmp_path):
     ("entropy: {initial_log_alpha: -2.0, target_entropy: -2.0, learning_rate: 1.0e-3}", "entropy"),
     (EXTRA["ddpg"] + "\naction_span: effective", "action_span"),  # it needs max_change
     (EXTRA["ddpg"] + "\nmax_change: 1.0\naction_span: widest", "action_span"),
+    (EXTRA["ddpg"] + "\nsmoothness: {temporal: -1}", "smoothness.temporal"),
+    (EXTRA["ddpg"] + "\nsmoothness: {temporal: .inf}", "smoothness.temporal"),
+    (EXTRA["ddpg"] + "\nsmoothness: {spatial: 1, spatial_sd: 0}", "smoothness.spatial_sd"),
 ])
 def test_bad_config_exits_2(cli, tmp_path, extra, field):
     r = train(cli, tmp_path, small_config(tmp_path, extra=extra), "run")
@@ -269,3 +272,92 @@ def test_a_bad_final_learning_rate_fraction_names_file_line_and_field(tmp_path, 
         load_algo_config(path)
     msg = str(err.value)
     assert "hyperparameters.final_learning_rate_fraction" in msg and "ddpg.yaml: line 19" in msg  # the line written above
+
+
+def _smooth_model(tmp_path, algo, smoothness):
+    """A small model whose replay buffer holds 400 random transitions (no training yet)."""
+    from stable_baselines3.common.logger import configure
+
+    from sicontrol.training.run import build_model, make_env
+    path = small_config(tmp_path, algo, extra=EXTRA[algo] + f"\nsmoothness: {smoothness}")
+    config = load_algo_config(path)
+    model = build_model(config, make_env(config), tmp_path)
+    model.set_logger(configure(None, []))
+    rng = np.random.default_rng(0)
+    d = model.observation_space.shape[0]
+    for _ in range(400):
+        obs = rng.uniform(0, 2, (1, d)).astype(np.float32)
+        model.replay_buffer.add(obs, rng.uniform(0, 2, (1, d)).astype(np.float32),
+                                rng.uniform(-1, 1, (1, 1)).astype(np.float32), np.zeros(1),
+                                np.zeros(1), [{}])
+    return model
+
+
+def _mean_step(model):
+    """Mean |mu(s) - mu(s')| over the whole buffer (one action dimension)."""
+    import torch as th
+    n = model.replay_buffer.size()
+    obs = th.as_tensor(model.replay_buffer.observations[:n, 0])
+    nxt = th.as_tensor(model.replay_buffer.next_observations[:n, 0])
+    with th.no_grad():
+        return float((model._mean_action(obs) - model._mean_action(nxt)).abs().mean())
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "sac"])
+def test_the_temporal_smoothness_term_alone_drives_consecutive_actions_together(tmp_path, algo):
+    # Optimiser steps with no loss of their own: only the pre-step hook gives a gradient, so the
+    # actor descends ||mu(s) - mu(s')|| alone and consecutive actions must draw together.
+    model = _smooth_model(tmp_path, algo, "{temporal: 1.0}")
+    before = _mean_step(model)
+    for _ in range(300):
+        model.actor.optimizer.zero_grad()
+        model.actor.optimizer.step()
+    assert before > 0.01 and _mean_step(model) < 0.2 * before
+
+
+def test_without_smoothness_the_actor_step_adds_no_gradient(tmp_path):
+    import torch as th
+    model = _smooth_model(tmp_path, "ddpg", "null")
+    weights = [p.detach().clone() for p in model.actor.parameters()]
+    model.actor.optimizer.zero_grad()
+    model.actor.optimizer.step()
+    assert all(th.equal(a, b) for a, b in zip(weights, model.actor.parameters()))
+
+
+def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
+    # SAC's deterministic action: the hook's gradient on each weight equals autograd's of
+    # temporal * mean|mu(s) - mu(s')| + spatial * mean|mu(s) - mu(s + e)|, recomputed here on the
+    # same batch and the same draw of e.
+    import torch as th
+    model = _smooth_model(tmp_path, "sac", "{temporal: 0.7, spatial: 0.3, spatial_sd: 0.1}")
+    params = list(model.actor.parameters())
+    model.actor.optimizer.zero_grad()
+    np.random.seed(5), th.manual_seed(5)
+    model._add_smoothness_gradient(model.actor.optimizer, (), {})
+    hook = [None if p.grad is None else p.grad.clone() for p in params]
+    np.random.seed(5), th.manual_seed(5)
+    data = model.replay_buffer.sample(model.batch_size)
+    mu = model.actor.get_action_dist_params  # mean_actions, log_std, kwargs
+    squash = lambda x: th.tanh(mu(x)[0])  # noqa: E731
+    a = squash(data.observations)
+    e = 0.1 * th.randn_like(data.observations)
+    loss = 0.7 * (a - squash(data.next_observations)).abs().mean() \
+        + 0.3 * (a - squash(data.observations + e)).abs().mean()
+    expected = th.autograd.grad(loss, params, allow_unused=True)  # log_std: not in the mean
+    assert sum(g is not None for g in hook) >= 4
+    for g, x in zip(hook, expected):
+        assert (g is None and x is None) or th.allclose(g, x, atol=1e-7)
+
+
+def test_a_resumed_model_keeps_its_smoothness_term(tmp_path):
+    model = _smooth_model(tmp_path, "td3", "{temporal: 1.0}")
+    model.save(tmp_path / "m.zip")
+    loaded = algorithm_class("td3").load(tmp_path / "m.zip", device="cpu")
+    assert tuple(loaded.smoothness) == (1.0, 0.0, 0.05)
+    loaded.replay_buffer = model.replay_buffer
+    loaded.set_logger(model.logger)
+    before = _mean_step(loaded)
+    for _ in range(300):
+        loaded.actor.optimizer.zero_grad()
+        loaded.actor.optimizer.step()
+    assert _mean_step(loaded) < 0.2 * before

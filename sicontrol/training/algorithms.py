@@ -1,9 +1,11 @@
-"""stable-baselines3 algorithms with the paper's separate actor and critic learning rates, and the
-decaying Gaussian exploration of its DDPG."""
+"""stable-baselines3 algorithms with the paper's separate actor and critic learning rates, an
+optional action-smoothness regulariser on the actor (CAPS), and the decaying Gaussian exploration of
+the paper's DDPG."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch as th
 from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.noise import VectorizedActionNoise
 from stable_baselines3.common.utils import update_learning_rate
@@ -31,24 +33,74 @@ class _CriticRate:
                 update_learning_rate(opt, lr)
 
 
-class DDPGSeparateRates(_CriticRate, DDPG):
-    def __init__(self, *args, critic_learning_rate: float | None = None, **kwargs):
-        self.critic_learning_rate = critic_learning_rate
-        super().__init__(*args, **kwargs)
+class _Smoothness:
+    """CAPS (Mysore et al. 2021, "Regularizing action policies for smooth control"): the actor's
+    loss gains
+
+        temporal * mean ||mu(s) - mu(s')||  +  spatial * mean ||mu(s) - mu(s + e)||,  e ~ N(0, sd^2),
+
+    over a replay batch of transitions s -> s', with mu the deterministic action (SAC: the mean
+    squashed by tanh), in normalised action units. With actions that are the change of
+    acceleration, the temporal term is a cost on its second difference: the alternating changes
+    that the jerk reward does not remove (docs/training.md "Action reversals").
+
+    stable-baselines3's train() computes the actor loss inline, so the term's gradient is added by a
+    pre-step hook of the actor's optimiser (torch's `register_step_pre_hook`): the step then follows
+    the gradient of the sum, as if the loss had the term, on a batch of its own. `smoothness` is a
+    (temporal, spatial, sd) tuple, saved with the model; None or zero weights: no hook."""
+
+    smoothness: tuple[float, float, float] | None = None
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.smoothness is not None and (self.smoothness[0] > 0 or self.smoothness[1] > 0):
+            self.actor.optimizer.register_step_pre_hook(self._add_smoothness_gradient)
+
+    def _mean_action(self, obs: th.Tensor) -> th.Tensor:
+        return self.actor(obs)
+
+    def _add_smoothness_gradient(self, optimizer, args, kwargs) -> None:
+        temporal, spatial, sd = self.smoothness
+        data = self.replay_buffer.sample(self.batch_size, env=self._vec_normalize_env)
+        action = self._mean_action(data.observations)
+        loss = th.zeros(())
+        if temporal > 0:
+            step = th.linalg.vector_norm(action - self._mean_action(data.next_observations), dim=1)
+            loss = loss + temporal * step.mean()
+            self.logger.record_mean("train/temporal_smoothness", step.mean().item())
+        if spatial > 0:
+            near = data.observations + sd * th.randn_like(data.observations)
+            loss = loss + spatial * th.linalg.vector_norm(action - self._mean_action(near), dim=1).mean()
+        loss.backward()
 
 
-class TD3SeparateRates(_CriticRate, TD3):
-    def __init__(self, *args, critic_learning_rate: float | None = None, **kwargs):
-        self.critic_learning_rate = critic_learning_rate
-        super().__init__(*args, **kwargs)
-
-
-class SACSeparateRates(_CriticRate, SAC):
+class DDPGSeparateRates(_Smoothness, _CriticRate, DDPG):
     def __init__(self, *args, critic_learning_rate: float | None = None,
-                 entropy_learning_rate: float | None = None, **kwargs):
+                 smoothness: tuple[float, float, float] | None = None, **kwargs):
+        self.critic_learning_rate = critic_learning_rate
+        self.smoothness = smoothness
+        super().__init__(*args, **kwargs)
+
+
+class TD3SeparateRates(_Smoothness, _CriticRate, TD3):
+    def __init__(self, *args, critic_learning_rate: float | None = None,
+                 smoothness: tuple[float, float, float] | None = None, **kwargs):
+        self.critic_learning_rate = critic_learning_rate
+        self.smoothness = smoothness
+        super().__init__(*args, **kwargs)
+
+
+class SACSeparateRates(_Smoothness, _CriticRate, SAC):
+    def __init__(self, *args, critic_learning_rate: float | None = None,
+                 entropy_learning_rate: float | None = None,
+                 smoothness: tuple[float, float, float] | None = None, **kwargs):
         self.critic_learning_rate = critic_learning_rate
         self.entropy_learning_rate = entropy_learning_rate
+        self.smoothness = smoothness
         super().__init__(*args, **kwargs)
+
+    def _mean_action(self, obs: th.Tensor) -> th.Tensor:
+        return self.actor(obs, deterministic=True)
 
 
 _CLASSES = {"ddpg": DDPGSeparateRates, "td3": TD3SeparateRates, "sac": SACSeparateRates}

@@ -62,6 +62,17 @@ class Entropy(StrictModel):
     learning_rate: float = Field(gt=0, le=1, description="temperature Adam learning rate; paper 1e-3")
 
 
+class Smoothness(StrictModel):
+    """An action-smoothness regulariser on the actor's loss (CAPS, Mysore et al. 2021;
+    training/algorithms.py): weights on the mean distance between the deterministic actions of
+    consecutive states (temporal) and of nearby states (spatial), in normalised action units."""
+
+    temporal: float = Field(0.0, ge=0, le=100, description="weight of ||mu(s) - mu(s')||")
+    spatial: float = Field(0.0, ge=0, le=100, description="weight of ||mu(s) - mu(s + e)||")
+    spatial_sd: float = Field(0.05, gt=0, le=2, description=(
+        "standard deviation of e, in observation units (features are at most 2)"))
+
+
 class TrainingLimits(StrictModel):
     """How large the networks and the replay buffer may be; refused before anything is built."""
 
@@ -110,6 +121,8 @@ class AlgoConfig(FileModel):
     hyperparameters: Hyperparameters
     noise: NoiseSchedule | None = None
     entropy: Entropy | None = None
+    smoothness: Smoothness | None = Field(None, description="action-smoothness regulariser (CAPS); "
+                                          "null: none")
     sb3: dict[str, Any] = Field(default_factory=dict, description="other stable-baselines3 arguments")
     limits: TrainingLimits = Field(default_factory=TrainingLimits)
 
@@ -174,7 +187,7 @@ def load_algo_config(name: str | Path) -> AlgoConfig:
             if "policy" in names:
                 break
     allowed = params - _OWN - {"self", "args", "kwargs", "critic_learning_rate",
-                               "entropy_learning_rate"}
+                               "entropy_learning_rate", "smoothness"}
     for key in config.sb3:
         if key not in allowed:
             raise InputError(f"not a {config.algo.upper()} argument sicontrol passes through "

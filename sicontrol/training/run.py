@@ -84,6 +84,9 @@ def build_model(config: AlgoConfig, env: LoopVecEnv, run_dir: Path):
         kwargs["action_noise"] = DecayingGaussianNoise(
             noise.initial_variance, noise.decay, noise.min_variance,
             accel_per_unit=action_scale(env), n_envs=config.n_envs, seed=config.seed)
+    if config.smoothness is not None:
+        m = config.smoothness
+        kwargs["smoothness"] = (m.temporal, m.spatial, m.spatial_sd)
     kwargs.update(config.sb3)
     return cls("MlpPolicy", env, **kwargs)
 
