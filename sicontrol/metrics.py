@@ -150,8 +150,8 @@ def summarize(traj: pd.DataFrame, cases: list[Case], reward_columns: list[str] |
     the initial row; steps counts simulated steps (rows after t = 0); stopped: the FV's speed fell
     below 0.1 m/s upstream of the stop line within the signal's influence distance; has_signal:
     the case has a signal (a stop line to cross); max_speed, v_limit (the case's vehicle.v_limit)
-    and over_limit (above it, `over_limit`), all m/s. Then the energy, mobility and surrogate-safety measures (`research_measures`, TTC threshold
-    `ttc_threshold` s).
+    and over_limit (above it, `over_limit`), all m/s. Then the energy, mobility and
+    surrogate-safety measures (`research_measures`, TTC threshold `ttc_threshold` s).
     """
     check_finite(traj, reward_columns)
     g = traj.groupby("case", sort=True)

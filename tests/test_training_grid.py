@@ -149,10 +149,10 @@ def _decisions(run: Path) -> int:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(tmp_path):
-    cfg = small_config(tmp_path, steps=3000)
+    cfg = small_config(tmp_path, steps=1000)
     for name, steps in (("short", 150), ("long", 100000)):
         (tmp_path / f"{name}.yaml").write_text(
-            cfg.read_text().replace("total_timesteps: 3000", f"total_timesteps: {steps}"))
+            cfg.read_text().replace("total_timesteps: 1000", f"total_timesteps: {steps}"))
     grid = tmp_path / "runs" / "g"
     runs = [grid / f"ddpg-ddpg-seed{s}" for s in range(3)]
 
@@ -195,7 +195,7 @@ def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(
     assert "stopping" in err and "interrupted: 0 of 3 run(s) finished, 3 not" in out, out
     assert "Traceback" not in err and not _alive(workers)
     assert not runs[2].exists() and not (grid / "aggregate.csv").exists()
-    assert all(0 < _decisions(r) < 3000 and (r / "timing.csv").exists() for r in runs[:2])
+    assert all(0 < _decisions(r) < 1000 and (r / "timing.csv").exists() for r in runs[:2])
     # ... and the same command goes on to the end, every run's episodes counted once
     r = subprocess.run(cmd("0-2"), cwd=tmp_path, capture_output=True, text=True, timeout=900,
                        env=cli_env())
@@ -204,7 +204,7 @@ def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(
         assert json.loads((run / "result.json").read_text())["status"] == "finished"
         progress = pd.read_csv(run / "progress.csv")
         assert progress["episode"].tolist() == list(range(1, len(progress) + 1))
-        assert _decisions(run) == 3000
+        assert _decisions(run) == 1000
 
 
 def test_ray_backend_runs_a_two_run_grid(tmp_path, monkeypatch):

@@ -334,8 +334,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"\\|jerk\\| than **IDM without the shield** ({bar:.3f} m/s³); on signal_matrix every case "
         "crosses. On the stress scenarios (scenarios/stress, never trained on): no collision, no "
         f"red violation, every signal case crosses, stands at most {STOP_SHORT:g} m short, within "
-        f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. A shield step is one where the shield lowered "
-        "the command by more than 0.1 m/s² (docs/model.md). The bars are "
+        f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. "
+        "A shield step is one where the shield lowered the command by more than 0.1 m/s² "
+        "(docs/model.md). The bars are "
         "`sicontrol.experiments.competence`.", "",
         "## IDM with and without the shield", "",
         "`idm` drives under the scenarios' shield (the filter), `idm:shield=off` without it; "
