@@ -1,0 +1,69 @@
+"""What the CAPS smoothness term (`smoothness:` in an algorithm file) costs in training time.
+
+Each shipped algorithm is trained for --decisions decisions (after its `learning_starts`) with its
+shipped config, once with `smoothness: {temporal: T}` and once without, alternating the two
+--repeats times in this process (torch on one thread, as a grid worker trains), so that the
+machine's load falls on both alike. The figure is the ratio of the median wall times (on / off):
+it does not depend on how fast the machine is, only on the extra replay batch and actor forward
+and backward passes per actor update that the term adds. docs/training.md quotes it.
+
+Run:  .venv/bin/python benchmarks/smoothness_cost.py [--algos ddpg sac td3] [--decisions 2000]
+                                                     [--repeats 3] [--temporal 0.5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from sicontrol.training.config import Smoothness, load_algo_config
+from sicontrol.training.run import build_model, make_env
+
+
+def timed_learn(algo: str, temporal: float | None, decisions: int, seed: int) -> float:
+    """Wall seconds of `decisions` decisions of learning (the random warm-up excluded)."""
+    config = load_algo_config(algo)
+    config = config.model_copy(update={
+        "seed": seed, "smoothness": None if temporal is None else Smoothness(temporal=temporal)})
+    env = make_env(config)
+    with tempfile.TemporaryDirectory() as tmp:
+        model = build_model(config, env, Path(tmp))
+        model.tensorboard_log = None
+        warm = config.hyperparameters.learning_starts
+        model.learn(warm, progress_bar=False)
+        t0 = time.perf_counter()
+        model.learn(decisions, reset_num_timesteps=False, progress_bar=False)
+        wall = time.perf_counter() - t0
+    env.close()
+    return wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--algos", nargs="*", default=["ddpg", "sac", "td3"])
+    ap.add_argument("--decisions", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--temporal", type=float, default=0.5)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    print(f"{args.decisions} decisions after learning_starts, {args.repeats} repeats, "
+          f"temporal {args.temporal}, torch on 1 thread")
+    print("| algorithm | median wall off (s) | median wall on (s) | on / off |")
+    print("|---|---|---|---|")
+    for algo in args.algos:
+        walls: dict[bool, list[float]] = {False: [], True: []}
+        for r in range(args.repeats):
+            for on in ((False, True) if r % 2 == 0 else (True, False)):
+                walls[on].append(timed_learn(algo, args.temporal if on else None,
+                                             args.decisions, seed=r))
+        off, on = statistics.median(walls[False]), statistics.median(walls[True])
+        print(f"| {algo} | {off:.1f} | {on:.1f} | {on / off:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
