@@ -7,7 +7,7 @@ machine's load falls on both alike. The figure is the ratio of the median wall t
 it does not depend on how fast the machine is, only on the extra replay batch and actor forward
 and backward passes per actor update that the term adds. docs/training.md quotes it.
 
-Run:  .venv/bin/python benchmarks/smoothness_cost.py [--algos ddpg sac td3] [--decisions 2000]
+Run:  .venv/bin/python benchmarks/smoothness_cost.py [--algos ddpg sac td3] [--decisions 1500]
                                                      [--repeats 3] [--temporal 0.5]
 """
 
@@ -46,7 +46,7 @@ def timed_learn(algo: str, temporal: float | None, decisions: int, seed: int) ->
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--algos", nargs="*", default=["ddpg", "sac", "td3"])
-    ap.add_argument("--decisions", type=int, default=2000)
+    ap.add_argument("--decisions", type=int, default=1500)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--temporal", type=float, default=0.5)
     args = ap.parse_args()

@@ -257,6 +257,6 @@ def test_human_replays_the_recorded_follower():
     assert not sm["collision"].any() and sm["shield_steps"].sum() == 0
 
 
-def test_human_needs_a_dataset(cli):
-    r = cli("eval", "--scenario", "hard_brake", "--controller", "human")
+def test_human_needs_a_dataset(cli, tmp_path):
+    r = cli("eval", "--scenario", "hard_brake", "--controller", "human", cwd=tmp_path)
     assert r.returncode == 2 and "dataset" in r.stderr and "Traceback" not in r.stderr

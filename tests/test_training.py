@@ -198,6 +198,7 @@ def test_same_seed_same_results(cli, tmp_path):
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: -1}", "smoothness.temporal"),
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: .inf}", "smoothness.temporal"),
     (EXTRA["ddpg"] + "\nsmoothness: {spatial: 1, spatial_sd: 0}", "smoothness.spatial_sd"),
+    (EXTRA["ddpg"] + "\nsmoothness: {temporal: 1}\nsb3: {n_steps: 3}", "smoothness.temporal"),
 ])
 def test_bad_config_exits_2(cli, tmp_path, extra, field):
     r = train(cli, tmp_path, small_config(tmp_path, extra=extra), "run")
@@ -331,10 +332,12 @@ def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
     import torch as th
     model = _smooth_model(tmp_path, "sac", "{temporal: 0.7, spatial: 0.3, spatial_sd: 0.1}")
     params = list(model.actor.parameters())
-    model.actor.optimizer.zero_grad()
+    # the actor's own loss gradient already there (0.25 everywhere): the hook adds to it
+    for p in params:
+        p.grad = th.full_like(p, 0.25)
     np.random.seed(5), th.manual_seed(5)
     model._add_smoothness_gradient(model.actor.optimizer, (), {})
-    hook = [None if p.grad is None else p.grad.clone() for p in params]
+    hook = [p.grad - 0.25 for p in params]
     np.random.seed(5), th.manual_seed(5)
     data = model.replay_buffer.sample(model.batch_size)
     mu = model.actor.get_action_dist_params  # mean_actions, log_std, kwargs
@@ -344,9 +347,22 @@ def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
     loss = 0.7 * (a - squash(data.next_observations)).abs().mean() \
         + 0.3 * (a - squash(data.observations + e)).abs().mean()
     expected = th.autograd.grad(loss, params, allow_unused=True)  # log_std: not in the mean
-    assert sum(g is not None for g in hook) >= 4
+    assert sum(x is not None for x in expected) >= 4
     for g, x in zip(hook, expected):
-        assert (g is None and x is None) or th.allclose(g, x, atol=1e-7)
+        assert th.allclose(g, th.zeros_like(g) if x is None else x, atol=1e-7)
+
+
+@pytest.mark.parametrize("smoothness, samples", [("null", 4), ("{temporal: 1.0}", 4 + 4 // 2)])
+def test_the_smoothness_term_comes_only_with_td3s_delayed_actor_steps(tmp_path, smoothness,
+                                                                        samples):
+    # TD3 steps its actor every policy_delay = 2 critic updates: 4 gradient steps sample 4
+    # batches for the critic and, with the term, one more for each of the 2 actor steps.
+    model = _smooth_model(tmp_path, "td3", smoothness)
+    assert model.policy_delay == 2
+    sample, calls = model.replay_buffer.sample, []
+    model.replay_buffer.sample = lambda *a, **k: calls.append(1) or sample(*a, **k)
+    model.train(gradient_steps=4, batch_size=model.batch_size)
+    assert len(calls) == samples
 
 
 def test_a_resumed_model_keeps_its_smoothness_term(tmp_path):

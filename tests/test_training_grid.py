@@ -153,6 +153,8 @@ def test_a_grid_stops_cleanly_on_sigterm_and_its_workers_outlive_no_killed_grid(
     for name, steps in (("short", 150), ("long", 100000)):
         (tmp_path / f"{name}.yaml").write_text(
             cfg.read_text().replace("total_timesteps: 1000", f"total_timesteps: {steps}"))
+    # SIGTERM comes once both runs have a checkpoint: at 25 decisions, far from the end at 1,000
+    cfg.write_text(cfg.read_text().replace("checkpoint_every: 100", "checkpoint_every: 25"))
     grid = tmp_path / "runs" / "g"
     runs = [grid / f"ddpg-ddpg-seed{s}" for s in range(3)]
 

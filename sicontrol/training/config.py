@@ -134,6 +134,13 @@ class AlgoConfig(FileModel):
         bad = finite_tree(self.sb3)
         if bad is not None:
             raise ValueError(f"sb3.{format_loc(bad[0])}: must be a finite number (got {bad[1]})")
+        n_steps = self.sb3.get("n_steps", 1)
+        if self.smoothness is not None and self.smoothness.temporal > 0 and n_steps != 1:
+            # an n-step replay buffer hands back s_{t+n} as the next state: the term would
+            # compare actions n decisions apart, not consecutive ones
+            raise ValueError(f"smoothness.temporal: compares the actions of consecutive states; "
+                             f"with sb3.n_steps {n_steps} the replay's next state is {n_steps} "
+                             "decisions ahead: set temporal 0 or drop n_steps")
         h, lim = self.hyperparameters, self.limits
         if h.buffer_size > lim.max_buffer_size:
             raise ValueError(f"hyperparameters.buffer_size: {h.buffer_size:,} transitions (about "
