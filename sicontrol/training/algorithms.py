@@ -42,7 +42,7 @@ class _Smoothness:
     over a replay batch of transitions s -> s', with mu the deterministic action (SAC: the mean
     squashed by tanh), in normalised action units. With actions that are the change of
     acceleration, the temporal term is a cost on its second difference: the alternating changes
-    that the jerk reward does not remove (docs/training.md "Action reversals").
+    that the jerk reward does not remove (docs/training.md, *rougher than bare IDM*).
 
     stable-baselines3's train() computes the actor loss inline, so the term's gradient is added by a
     pre-step hook of the actor's optimiser (torch's `register_step_pre_hook`): the step then follows
