@@ -154,6 +154,34 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
                           ckpt.predict(obs, deterministic=True)[0])
 
 
+def test_keep_all_keeps_every_evaluated_policy(cli, tmp_path):
+    """`keep_all`: a file per validation row, named by its decisions; the kept one is byte for byte
+    best/model.zip, and each file is the policy its row scored (re-evaluated: the same F and J)."""
+    from sicontrol.training.policy import TrainedPolicy
+    from sicontrol.training.run import load_run_config
+    from sicontrol.training.selection import ModelSelection
+
+    cfg = tmp_path / "all.yaml"
+    cfg.write_text(SMALL.format(algo="ddpg", steps=300, extra=EXTRA["ddpg"])
+                   + "selection: {every: 100, keep_all: true, "
+                     "scenarios: [validation/hard_brake_validation]}\n")
+    assert train(cli, tmp_path, cfg, "run").returncode == 0
+    run = tmp_path / "runs" / "run"
+    log = pd.read_csv(run / "validation.csv")
+    files = sorted((run / "candidates").iterdir(), key=lambda p: int(p.stem))
+    assert [p.name for p in files] == [f"{t}.zip" for t in log["timesteps"]] == \
+        ["100.zip", "200.zip", "300.zip"]
+    kept = json.loads((run / "best" / "state.json").read_text())["num_timesteps"]
+    assert (run / "candidates" / f"{kept}.zip").read_bytes() == (run / "best/model.zip").read_bytes()
+    sel = ModelSelection(run, load_run_config(run))
+    for path, row in zip(files, log.itertuples()):
+        again = sel._measure(path)
+        assert (again.failed, again.jerk) == (row.failed_checks, pytest.approx(row.hard_brake_jerk))
+    obs = np.random.default_rng(1).uniform(-1, 1, (7, 9)).astype(np.float32)
+    acts = [TrainedPolicy(run, load_run_config(run), model_path=p).actions(obs) for p in files]
+    assert not np.array_equal(acts[0], acts[-1])  # three policies, not one file thrice
+
+
 def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp_path):
     """Resumed from decision 10,000 of a run killed at 13,000, the selection drops the rows logged
     after 10,000 and next evaluates at 11,250, as the uninterrupted run did (every = 1,250)."""

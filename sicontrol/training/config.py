@@ -91,6 +91,9 @@ class Selection(StrictModel):
     every: PositiveInt = Field(2500, description="decisions between evaluations (and one at the end)")
     scenarios: list[str] = Field(default_factory=lambda: list(VALIDATION_SCENARIOS), min_length=1,
                                  description="validation scenarios (paths or shipped names)")
+    keep_all: bool = Field(False, description=(
+        "also keep every evaluated policy, as candidates/<decisions>.zip (0.1-0.3 MB each), to "
+        "study selection afterwards (benchmarks/selection_oracle.py)"))
 
 
 class AlgoConfig(FileModel):

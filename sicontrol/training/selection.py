@@ -3,7 +3,8 @@
 and once more at the end; the best by `validation_score` is kept, and becomes the run's model.zip.
 
 Run directory: best/model.zip (the best so far) and best/state.json (its score and decision count,
-so that a resumed run keeps competing against it), validation.csv (a row per evaluation).
+so that a resumed run keeps competing against it), validation.csv (a row per evaluation) and, with
+`keep_all`, candidates/<decisions>.zip (every evaluated policy, the kept one included).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +24,7 @@ from sicontrol.training.config import AlgoConfig
 BEST = "best/model.zip"
 BEST_STATE = "best/state.json"
 CANDIDATE = "best/candidate.zip"
+CANDIDATES = "candidates"
 LOG = "validation.csv"
 
 
@@ -152,6 +155,11 @@ class ModelSelection(BaseCallback):
         candidate = self.run_dir / CANDIDATE
         atomic_write(candidate, lambda p: self.model.save(p))
         result = self._measure(candidate)
+        if self.config.selection.keep_all:
+            # Named by the decision count, so a resumed run that evaluates again where a killed
+            # one had logged rows replaces those files with the same policies.
+            kept = self.run_dir / CANDIDATES / f"{self.num_timesteps}.zip"
+            atomic_write(kept, lambda p: shutil.copyfile(candidate, p))
         best = result.key > self.best_key
         if best:
             os.replace(candidate, self.run_dir / BEST)
