@@ -263,6 +263,27 @@ def test_a_schedule_over_timesteps_with_an_episode_limit_is_warned(tmp_path):
     assert w[0].line is not None and "300 decisions" in w[0].message
 
 
+@pytest.mark.parametrize("block, warned", [("smoothness: {}", True),
+                                            ("smoothness: {temporal: 0, spatial_sd: 0.1}", True),
+                                            ("smoothness: {spatial: 0.5}", False),
+                                            ("smoothness: null", False)])
+def test_a_smoothness_block_that_does_nothing_is_warned(tmp_path, block, warned):
+    import warnings
+
+    from sicontrol.inputs import InputWarning
+    from sicontrol.training.config import check_training_inputs
+    path = small_config(tmp_path, "ddpg", extra=EXTRA["ddpg"] + "\n" + block)
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        check_training_inputs(load_algo_config(path))
+    w = [r.message for r in record if isinstance(r.message, InputWarning)
+         and r.message.field == "smoothness"]
+    assert len(w) == int(warned)
+    if warned:
+        assert "regulariser is off" in w[0].message
+        assert w[0].line == path.read_text().splitlines().index(block) + 1
+
+
 @pytest.mark.parametrize("bad", ["1.5", "-0.1", ".nan", "fast"])
 def test_a_bad_final_learning_rate_fraction_names_file_line_and_field(tmp_path, bad):
     from sicontrol.inputs import InputError

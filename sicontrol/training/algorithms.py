@@ -74,7 +74,10 @@ class _Smoothness:
         loss.backward()
 
 
-class DDPGSeparateRates(_Smoothness, _CriticRate, DDPG):
+class _Options(_Smoothness, _CriticRate):
+    """The keyword options of ours, set before stable-baselines3's constructor builds the model
+    (`_setup_model` reads `smoothness`)."""
+
     def __init__(self, *args, critic_learning_rate: float | None = None,
                  smoothness: tuple[float, float, float] | None = None, **kwargs):
         self.critic_learning_rate = critic_learning_rate
@@ -82,21 +85,17 @@ class DDPGSeparateRates(_Smoothness, _CriticRate, DDPG):
         super().__init__(*args, **kwargs)
 
 
-class TD3SeparateRates(_Smoothness, _CriticRate, TD3):
-    def __init__(self, *args, critic_learning_rate: float | None = None,
-                 smoothness: tuple[float, float, float] | None = None, **kwargs):
-        self.critic_learning_rate = critic_learning_rate
-        self.smoothness = smoothness
-        super().__init__(*args, **kwargs)
+class DDPGSeparateRates(_Options, DDPG):
+    pass
 
 
-class SACSeparateRates(_Smoothness, _CriticRate, SAC):
-    def __init__(self, *args, critic_learning_rate: float | None = None,
-                 entropy_learning_rate: float | None = None,
-                 smoothness: tuple[float, float, float] | None = None, **kwargs):
-        self.critic_learning_rate = critic_learning_rate
+class TD3SeparateRates(_Options, TD3):
+    pass
+
+
+class SACSeparateRates(_Options, SAC):
+    def __init__(self, *args, entropy_learning_rate: float | None = None, **kwargs):
         self.entropy_learning_rate = entropy_learning_rate
-        self.smoothness = smoothness
         super().__init__(*args, **kwargs)
 
     def _mean_action(self, obs: th.Tensor) -> th.Tensor:

@@ -259,4 +259,9 @@ def check_training_inputs(config: AlgoConfig) -> TrainingInputs:
                    f"end sooner stops before its rates are down",
                    file=config.source, field="hyperparameters.final_learning_rate_fraction",
                    line=config.line_of("hyperparameters", "final_learning_rate_fraction"))
+    sm = config.smoothness
+    if sm is not None and sm.temporal == 0 and sm.spatial == 0:
+        warn_input("both weights are 0 (the default): the regulariser is off, as with "
+                   "`smoothness: null`; set `temporal` or `spatial` above 0 to use it",
+                   file=config.source, field="smoothness", line=config.line_of("smoothness"))
     return TrainingInputs(config, cases, rewards)
