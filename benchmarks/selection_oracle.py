@@ -1,17 +1,21 @@
 """Is model selection or training what stands between a run and a competent policy? Every policy
-a run evaluated on validation (kept with `selection: {keep_all: true}` as candidates/<decisions>.zip)
-is judged on the test and stress scenarios, and set beside its validation result.
+a run evaluated on validation (kept with `selection: {keep_all: true}` as
+candidates/<decisions>.zip) is judged on the test and stress scenarios, and set beside its
+validation result.
 
 For each run of each grid: the kept policy's failed checks on test and stress (as the grid's
 `failed checks` column counts them under the present bars, `experiments.results.verdicts`), the
-fewest any of its candidates fails (an oracle that selects on the test scenarios themselves: a
-bound on what any validation set could buy, not a method), how many candidates pass every check,
+failed checks of the last policy, the fewest any of its candidates fails (an oracle that selects
+on the test scenarios themselves: a bound on what any choice among the evaluated policies could
+buy, not a method), how many candidates pass every check,
 and the Spearman rank correlation, within the run, between the candidates' failed validation checks
 and their failed test and stress checks. The re-evaluated kept policy must give the grid's own
 figure (evaluation is deterministic); a run where it does not is reported.
 
 Each candidate's judgement is a row of --out (CSV), which a rerun reads back instead of evaluating
-again. Evaluations run on --workers processes (about 15 s per candidate on one core here).
+again (keyed by `<grid>/<run>`, the two directories' names). Evaluations run on --workers
+processes (320 candidates took 27 minutes on two here). A run with a validation row but no
+candidate file for it (resumed from a version before `keep_all`) is reported and left out.
 
 Run:  .venv/bin/python benchmarks/selection_oracle.py runs/grid22 --out runs/grid22/oracle.csv
 """
@@ -35,6 +39,10 @@ from sicontrol.experiments.results import verdicts
 FIELDS = ["run", "algo", "seed", "timesteps", "val_failed", "kept", "failed_checks", "failed"]
 
 
+def _key(run: Path) -> str:
+    return f"{run.parent.name}/{run.name}"
+
+
 def _fails(metrics: dict, names, bar, stress) -> list[str]:
     """"<scenario>: <check>" of each failed check, as the grid page's `failed checks` column."""
     return [f"{n}: {c}" for n, cs in verdicts(metrics, names, bar, stress).items() for c in cs]
@@ -56,7 +64,7 @@ def judge_candidate(job: tuple[str, str, float]) -> dict:
     names = list(C.TEST_SCENARIOS) + list(stress)
     metrics = C.measure(TrainedPolicy(run, load_run_config(run), model_path=model), names)
     fails = _fails(metrics, names, bar, stress)
-    return {"run": str(run), "timesteps": int(model.stem), "failed_checks": len(fails),
+    return {"run": _key(run), "timesteps": int(model.stem), "failed_checks": len(fails),
             "failed": "; ".join(fails) or "-"}
 
 
@@ -76,22 +84,28 @@ def main() -> None:
     runs, jobs = [], []
     for grid in args.grids:
         for result in sorted(grid.glob("*/result.json")):
-            run = result.parent
+            run = result.parent.resolve()  # so that _key names the grid however it is given
             r = json.loads(result.read_text())
             if r.get("status") != "finished" or not (run / "candidates").is_dir():
                 continue
             with open(run / "validation.csv", newline="") as f:
-                val = {int(row["timesteps"]): int(row["failed_checks"]) for row in csv.DictReader(f)}
+                val = {int(row["timesteps"]): int(row["failed_checks"])
+                       for row in csv.DictReader(f)}
             kept = json.loads((run / "best" / "state.json").read_text())["num_timesteps"]
+            missing = [t for t in val if not (run / "candidates" / f"{t}.zip").is_file()]
+            if missing:
+                print(f"NOTE {run.name}: no candidate file for {len(missing)} validation row(s) "
+                      f"(first at {min(missing)} decisions); the run is left out")
+                continue
             runs.append((run, r, val, kept, len(_fails(r, names, bar, stress))))
             jobs += [(str(run), str(run / "candidates" / f"{t}.zip"), bar) for t in sorted(val)
-                     if (str(run), t) not in done]
+                     if (_key(run), t) not in done]
     new = not args.out.exists()
     with open(args.out, "a", newline="") as f, ProcessPoolExecutor(args.workers) as pool:
         w = csv.DictWriter(f, fieldnames=FIELDS, lineterminator="\n")
         if new:
             w.writeheader()
-        info = {str(run): (r, val, kept) for run, r, val, kept, _ in runs}
+        info = {_key(run): (r, val, kept) for run, r, val, kept, _ in runs}
         for i, row in enumerate(pool.map(judge_candidate, jobs), 1):
             r, val, kept = info[row["run"]]
             row.update(algo=r["algo"], seed=r["seed"], val_failed=val[row["timesteps"]],
@@ -113,25 +127,28 @@ def summarize(runs: list, done: dict) -> None:
     print("|---|---|---|---|---|---|---|")
     by_algo: dict[str, list] = {}
     by_val: dict[int, list[int]] = {}
-    left: Counter = Counter()
+    left: Counter = Counter()  # runs whose best policy fails a check, per check
+    unfixed = 0
     for run, r, val, kept, grid_fails in runs:
         steps = sorted(val)
-        rows = [done[(str(run), t)] for t in steps]
+        rows = [done[(_key(run), t)] for t in steps]
         fv = np.array([int(x["val_failed"]) for x in rows])
         ft = np.array([int(x["failed_checks"]) for x in rows])
-        kept_f = int(done[(str(run), kept)]["failed_checks"])
+        kept_f = int(done[(_key(run), kept)]["failed_checks"])
         if kept_f != grid_fails:
             print(f"NOTE {run.name}: the kept policy re-evaluated fails {kept_f}, the grid says "
                   f"{grid_fails}")
         for a, b in zip(fv, ft):
             by_val.setdefault(min(int(a), 6), []).append(int(b))
-        best = int(ft.argmin())
+        best = int(ft.argmin())  # the earliest of the run's best policies
         if ft[best]:
-            left.update(c.split(": ")[1] for c in rows[best]["failed"].split("; "))
+            unfixed += 1
+            left.update({c.split(": ")[1] for c in rows[best]["failed"].split("; ")})
+        at = ", ".join(str(t) for t, n in zip(steps, ft) if n == ft[best])
         rho = spearmanr(fv, ft).statistic if len(set(fv)) > 1 and len(set(ft)) > 1 else np.nan
         by_algo.setdefault(r["algo"], []).append((kept_f, ft[-1], ft.min(), int((ft == 0).sum()),
                                                   len(ft), rho))
-        print(f"| {run.name} | {kept} | {kept_f} | {ft[-1]} | {ft.min()} (at {steps[best]}) "
+        print(f"| {run.name} | {kept} | {kept_f} | {ft[-1]} | {ft.min()} (at {at}) "
               f"| {int((ft == 0).sum())} of {len(ft)} | {rho:.2f} |")
     print("\nMean failed checks on test and stress, per run (runs with a candidate that passes "
           "every check):\n")
@@ -151,9 +168,11 @@ def summarize(runs: list, done: dict) -> None:
         x = by_val[k]
         print(f"| {k}{'+' if k == 6 else ''} | {len(x)} | {np.mean(x):.2f} | "
               f"{sum(1 for n in x if n == 0)} |")
-    print("\nChecks failed by each run's best candidate (the oracle's pick), over the runs:")
+    print(f"\nRuns whose best policy (the earliest, where several tie) still fails a check: "
+          f"{unfixed}; of them, failing each check:")
     for check, n in left.most_common():
         print(f"- {check}: {n}")
+
 
 if __name__ == "__main__":
     main()

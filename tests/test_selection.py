@@ -127,6 +127,7 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
     assert best["score"] == log["score"].max() and best["jerk"] == top["hard_brake_jerk"].iloc[0]
     assert log["score"].equals(-(log["failed_checks"] + log["uncrossed"]))
     assert (run / "model.zip").read_bytes() == (run / "best" / "model.zip").read_bytes()
+    assert not (run / "candidates").exists()  # keep_all is off by default
     # Resumed from before the lexicographic order (state.json without U, its score mixing J in:
     # here a misleading perfect 0), the best policy is evaluated again and competes on its key.
     from types import SimpleNamespace
