@@ -139,6 +139,17 @@ def test_stop_short_costs_standing_far_back_at_red_with_nothing_ahead():
     assert stop_short(probe_transition(**(free | {"gap": 30.0})), p)[0] == -1.0  # (30 - 2)/20 > 1: capped
 
 
+def test_stop_short_tail_keeps_a_slope_beyond_the_full_cost():
+    # s0 2 m, scale 5 m, tail 0.25: -(d - 2)/5 up to 7 m, then -1 - 0.25 (d - 7)/5
+    p = StopShortParams(s0=2.0, scale=5.0, v_stand=1.0, influence_distance=200.0, tail=0.25)
+    d = np.array([4.5, 7.0, 8.0, 27.0, 200.0, 201.0])
+    tr = probe_transition(phase=RED, fv_v=0.0, d_tl=d, fv_x=-d, gap=1000.0)
+    assert stop_short(tr, p).tolist() == pytest.approx([-0.5, -1.0, -1.05, -2.0, -10.65, 0.0])
+    # tail 0 (the default) is the capped term
+    flat = p.model_copy(update={"tail": 0.0})
+    assert stop_short(tr, flat).tolist() == pytest.approx([-0.5, -1.0, -1.0, -1.0, -1.0, 0.0])
+
+
 def test_speed_and_collision():
     f = speed(probe_transition(fv_v=[14.0, 15.0, 18.0]), SpeedParams(v_limit=15.0))
     assert f.tolist() == pytest.approx([0.0, 0.0, -0.04])    # ((18-15)/15)^2 = 0.04

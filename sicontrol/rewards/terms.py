@@ -237,19 +237,26 @@ class StopShortParams(TermParams):
     scale: PositiveFloat = Field(description="standing this much farther back than s0 costs |f| = 1 (m)")
     v_stand: PositiveFloat = Field(description="below this speed the FV counts as standing (m/s)")
     influence_distance: PositiveFloat = Field(description="the signal acts within d_tl <= this (m)")
+    tail: NonNegativeFloat = Field(0.0, description="beyond s0 + scale the cost keeps rising by this "
+                                   "much per further `scale` metres (0: it stays at 1)")
 
 
-@register_term("stop_short", StopShortParams, bounds=(-1.0, 0.0))
+@register_term("stop_short", StopShortParams, bounds=(-np.inf, 0.0))
 def stop_short(tr: Transition, p: StopShortParams) -> np.ndarray | float:
     """At red, standing (v < v_stand) upstream within the influence distance with no vehicle
-    between the FV and the line (gap >= d_tl): f = -min(max(d_tl - s0, 0) / scale, 1); else 0."""
+    between the FV and the line (gap >= d_tl): f = -(min(x, 1) + tail max(x - 1, 0)) with
+    x = (d_tl - s0) / scale; else 0. In [-1, 0] with tail 0."""
     s = tr.state
     # The signal term's log-normal has a flat tail: standing 60 m short earns ~0.003 less than 50 m
     # short, so nothing pulls a policy that stopped far back up to the line. This term is linear.
     # d_tl is NaN without a signal, so those compare False.
     standing = ((s.phase == RED) & (s.fv_v < p.v_stand) & (s.d_tl > p.s0)
                 & (s.d_tl <= p.influence_distance) & (s.gap >= s.d_tl))
-    return masked(standing, lambda d: -np.minimum((d - p.s0) / p.scale, 1.0), s.d_tl)
+
+    def f(d):
+        x = (d - p.s0) / p.scale
+        return -(np.minimum(x, 1.0) + p.tail * np.maximum(x - 1.0, 0.0))
+    return masked(standing, f, s.d_tl)
 
 
 @register_term("shield", NoParams, bounds=(-1.0, 0.0))
