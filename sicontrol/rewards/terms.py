@@ -12,12 +12,16 @@ import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
 from sicontrol.energy import DEFAULT_VEHICLES, car_wheel_power, ev_battery_power, fuel_rate
+from sicontrol.inputs import MAX_GAIN, Accel, Distance, PositiveDistance, PositiveSpeed, \
+    PositiveTime, Time
 from sicontrol.physics import safe_distance, stopping_sight_distance
 from sicontrol.rewards.registry import TermParams, register_term
 from sicontrol.signal import AMBER, RED
 from sicontrol.simulator import Transition
 
 MAX_EXPONENT = 4.0  # the largest exponent the jerk and speed terms accept
+# A log-normal sigma of 10 already makes f ~ 1 over six orders of magnitude of the gap.
+MAX_SIGMA = 10.0
 
 LeaderChoice = Literal["real", "effective"]
 AccelChoice = Literal["applied", "proposed"]
@@ -81,7 +85,7 @@ def headway_efficiency(gap: np.ndarray, v: np.ndarray, s0: float, T: float, sigm
 
 
 class TTCParams(TermParams):
-    threshold: PositiveFloat = Field(description="TTC threshold (s); paper 4")
+    threshold: PositiveTime = Field(description="TTC threshold (s); paper 4")
     leader: LeaderChoice = Field(description="which leader's gap: real LV or effective leader")
 
 
@@ -100,10 +104,10 @@ def ttc(tr: Transition, p: TTCParams) -> np.ndarray | float:
 
 
 class EfficiencyParams(TermParams):
-    s0: PositiveFloat = Field(description="standstill gap (m); paper 2")
-    T: NonNegativeFloat = Field(description="safe time headway (s); paper 1.5")
-    sigma: PositiveFloat = Field(description="log-normal sigma; paper 1")
-    range: PositiveFloat = Field(description="no LV within this gap (m): f = 0")
+    s0: PositiveDistance = Field(description="standstill gap (m); paper 2")
+    T: Time = Field(description="safe time headway (s); paper 1.5")
+    sigma: PositiveFloat = Field(le=MAX_SIGMA, description="log-normal sigma; paper 1")
+    range: PositiveDistance = Field(description="no LV within this gap (m): f = 0")
     leader: LeaderChoice = Field(description="which leader's gap: real LV or effective leader")
 
 
@@ -116,12 +120,12 @@ def efficiency(tr: Transition, p: EfficiencyParams) -> np.ndarray | float:
 
 
 class SignalParams(TermParams):
-    s0: PositiveFloat = Field(description="standstill gap to the virtual vehicle (m)")
-    T: NonNegativeFloat = Field(description="safe time headway (s)")
-    sigma: PositiveFloat = Field(description="log-normal sigma")
-    reaction_time: NonNegativeFloat = Field(description="T_r in SSD (s); paper 1.5")
-    a_comf: float = Field(lt=0, description="comfortable deceleration in SSD (m/s^2); paper -2")
-    influence_distance: PositiveFloat = Field(description="the signal acts within d_tl <= this (m)")
+    s0: PositiveDistance = Field(description="standstill gap to the virtual vehicle (m)")
+    T: Time = Field(description="safe time headway (s)")
+    sigma: PositiveFloat = Field(le=MAX_SIGMA, description="log-normal sigma")
+    reaction_time: Time = Field(description="T_r in SSD (s); paper 1.5")
+    a_comf: Accel = Field(lt=0, description="comfortable deceleration in SSD (m/s^2); paper -2")
+    influence_distance: PositiveDistance = Field(description="the signal acts within d_tl <= this (m)")
     accel: AccelChoice = Field(description="which acceleration 'decelerating' refers to")
 
 
@@ -151,8 +155,8 @@ def signal(tr: Transition, p: SignalParams) -> np.ndarray | float:
 
 
 class ComfortParams(TermParams):
-    a_min: float = Field(lt=0, description="maximum deceleration (m/s^2); paper -4")
-    a_max: PositiveFloat = Field(description="maximum acceleration (m/s^2); paper 2")
+    a_min: Accel = Field(lt=0, description="maximum deceleration (m/s^2); paper -4")
+    a_max: Accel = Field(gt=0, description="maximum acceleration (m/s^2); paper 2")
     accel: AccelChoice = Field(description="penalise the applied or the proposed acceleration")
 
 
@@ -188,7 +192,7 @@ def jerk(tr: Transition, p: JerkParams) -> np.ndarray | float:
 
 
 class SpeedParams(TermParams):
-    v_limit: PositiveFloat = Field(description="speed limit (m/s); paper 15")
+    v_limit: PositiveSpeed = Field(description="speed limit (m/s); paper 15")
     # Bounded: a large p gives absurd penalties far over the limit and none just over it.
     exponent: PositiveFloat = Field(2.0, le=MAX_EXPONENT,
                                     description="p in -((v - v_limit)/v_limit)^p; paper 2")
@@ -214,8 +218,8 @@ def collision(tr: Transition, p: NoParams) -> np.ndarray | float:
 
 # -- Terms beyond the paper, for learning (rewards_learning.yaml; see docs/model.md) ---------------
 class DesiredSpeedParams(TermParams):
-    v_des: PositiveFloat = Field(description="desired speed (m/s); paper's table 15")
-    free_gap: PositiveFloat = Field(description="the road counts as free beyond this effective gap (m)")
+    v_des: PositiveSpeed = Field(description="desired speed (m/s); paper's table 15")
+    free_gap: PositiveDistance = Field(description="the road counts as free beyond this effective gap (m)")
 
 
 @register_term("desired_speed", DesiredSpeedParams, bounds=(-1.0, 0.0))
@@ -233,11 +237,11 @@ def red_violation(tr: Transition, p: NoParams) -> np.ndarray | float:
 
 
 class StopShortParams(TermParams):
-    s0: NonNegativeFloat = Field(description="where the FV should stand: this far before the line (m)")
-    scale: PositiveFloat = Field(description="standing this much farther back than s0 costs |f| = 1 (m)")
-    v_stand: PositiveFloat = Field(description="below this speed the FV counts as standing (m/s)")
-    influence_distance: PositiveFloat = Field(description="the signal acts within d_tl <= this (m)")
-    tail: NonNegativeFloat = Field(0.0, description="beyond s0 + scale the cost keeps rising by this "
+    s0: Distance = Field(description="where the FV should stand: this far before the line (m)")
+    scale: PositiveDistance = Field(description="standing this much farther back than s0 costs |f| = 1 (m)")
+    v_stand: PositiveSpeed = Field(description="below this speed the FV counts as standing (m/s)")
+    influence_distance: PositiveDistance = Field(description="the signal acts within d_tl <= this (m)")
+    tail: NonNegativeFloat = Field(0.0, le=MAX_GAIN, description="beyond s0 + scale the cost keeps rising by this "
                                    "much per further `scale` metres (0: it stays at 1)")
 
 
@@ -267,9 +271,9 @@ def shield(tr: Transition, p: NoParams) -> np.ndarray | float:
 
 
 class ShieldMarginParams(TermParams):
-    factor: float = Field(gt=1, description="keep the effective gap above factor x d_safe")
-    reaction_time: NonNegativeFloat = Field(description="T_r of d_safe (s)")
-    a_min: float = Field(lt=0, description="a_min of d_safe (m/s^2)")
+    factor: float = Field(gt=1, le=MAX_GAIN, description="keep the effective gap above factor x d_safe")
+    reaction_time: Time = Field(description="T_r of d_safe (s)")
+    a_min: Accel = Field(lt=0, description="a_min of d_safe (m/s^2)")
 
 
 @register_term("shield_margin", ShieldMarginParams, bounds=(-1.0, 0.0))
@@ -287,9 +291,9 @@ class EnergyParams(TermParams):
     vehicle: Literal["petrol", "electric"] = Field(
         description="petrol: the VT-CPFM-1 fuel rate; electric: the VT-CPEM battery power")
     reference: PositiveFloat = Field(
-        description="the excess rate at which |f| reaches 1: mL/s (petrol) or kW (electric)")
+        le=MAX_GAIN, description="the excess rate at which |f| reaches 1: mL/s (petrol) or kW (electric)")
     credit: NonNegativeFloat = Field(
-        description="energy credited per metre driven: mL/m (petrol) or kJ/m (electric)")
+        le=MAX_GAIN, description="energy credited per metre driven: mL/m (petrol) or kJ/m (electric)")
 
 
 @register_term("energy", EnergyParams, bounds=(-1.0, 1.0))
