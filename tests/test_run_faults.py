@@ -121,15 +121,17 @@ def work(base, tmp_path) -> Path:
 
 
 # -- class 4: names never reach outside runs/ ----------------------------------------------------
-@pytest.mark.parametrize("name", ["../../x", "/tmp/sicontrol-absolute", "", ".hidden", "a/b",
-                                  "-rf", "x" * 200])
+@pytest.mark.parametrize("name", ["../../x", "ABSOLUTE", "", ".hidden", "a/b", "-rf", "x" * 200])
 def test_a_run_name_is_one_safe_component(work, name):
+    # an absolute path of this test's own, so that nothing else on the machine can make it exist
+    absolute = work.parent / "absolute-target"
+    name = str(absolute) if name == "ABSOLUTE" else name
     before, parent = tree(work), sorted(os.listdir(work.parent))
     code, out, err = sictl(work, "train", "--config", "ddpg.yaml", "--name", name)
     assert code == 2
     one_error_line(err, "--name")
     assert tree(work) == before and sorted(os.listdir(work.parent)) == parent
-    assert not Path("/tmp/sicontrol-absolute").exists()
+    assert not absolute.exists()
     code, out, err = sictl(work, "sweep", "train", "--algo", "ddpg", "--config", "ddpg.yaml",
                            "--name", name)
     assert code == 2
