@@ -203,6 +203,34 @@ def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp
     assert sel.last == 10_000
 
 
+def test_a_resumed_run_logs_its_kept_policy_as_kept_again(tmp_path, monkeypatch):
+    """Killed after keeping the policy at 12,500 and resumed from 10,000: the evaluation at 12,500
+    gives the same policy, so best/ stands and its row says best = 1, as the uninterrupted run's."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.selection import BEST, BEST_STATE, LOG, ModelSelection, ValidationScore
+
+    (tmp_path / "best").mkdir()
+    (tmp_path / BEST).write_bytes(b"kept at 12500")
+    (tmp_path / BEST_STATE).write_text(json.dumps({"num_timesteps": 12_500}))
+    kept, worse = ValidationScore(1, 0.0, 0.2), ValidationScore(2, 0.0, 0.1)
+    scores = iter([kept, worse, kept, kept])  # best/ on resume, then 11,250, 12,500, 13,750
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    monkeypatch.setattr(sel, "_measure", lambda path: next(scores))
+    sel.model = SimpleNamespace(num_timesteps=10_000, save=lambda p: Path(p).write_bytes(b"new"))
+    sel.on_training_start({}, {})
+    for t in (11_250, 12_500, 13_750):
+        sel.model.num_timesteps = t
+        sel.on_step()  # due at each: every = 1,250
+    log = pd.read_csv(tmp_path / LOG)
+    assert log["timesteps"].tolist() == [11_250, 12_500, 13_750]
+    assert log["best"].tolist() == [0, 1, 0]  # a later tie is not kept (the earliest policy is)
+    assert (tmp_path / BEST).read_bytes() == b"kept at 12500"
+    assert json.loads((tmp_path / BEST_STATE).read_text())["num_timesteps"] == 12_500
+
+
 def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
     from sicontrol.training.config import load_algo_config
     from sicontrol.training.selection import LOG, ModelSelection

@@ -104,6 +104,7 @@ class ModelSelection(BaseCallback):
         self.best_key: tuple[float, float] = (float("-inf"), float("-inf"))
         self.last = 0  # the grid point (a multiple of every) of the last evaluation
         self.evaluated_at: int | None = None  # the decision count it ran at
+        self.kept_at: int | None = None  # a resumed run: the decision count of its kept policy
 
     def _on_training_start(self) -> None:
         if (self.run_dir / BEST).exists():
@@ -111,6 +112,7 @@ class ModelSelection(BaseCallback):
             # bars may have changed since it was kept (a run from before the speed bar, or the
             # lexicographic order). Deterministic: with the same bars, the same key as then.
             self.best_key = self._measure(self.run_dir / BEST).key
+            self.kept_at = json.loads((self.run_dir / BEST_STATE).read_text()).get("num_timesteps")
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
@@ -161,6 +163,10 @@ class ModelSelection(BaseCallback):
             kept = self.run_dir / CANDIDATES / f"{self.num_timesteps}.zip"
             atomic_write(kept, lambda p: shutil.copyfile(candidate, p))
         best = result.key > self.best_key
+        # Kept after the checkpoint this run resumed from, and evaluated again here: the same
+        # policy (training is deterministic), so best/ stands and the row says it was kept, as
+        # the uninterrupted run's row does.
+        again = self.num_timesteps == self.kept_at and result.key == self.best_key
         if best:
             os.replace(candidate, self.run_dir / BEST)
             self.best_key = result.key
@@ -172,7 +178,7 @@ class ModelSelection(BaseCallback):
             candidate.unlink(missing_ok=True)
         self._log({"timesteps": self.num_timesteps, "score": result.score,
                    "failed_checks": result.failed, "uncrossed": result.uncrossed,
-                   "hard_brake_jerk": result.jerk, "best": int(best),
+                   "hard_brake_jerk": result.jerk, "best": int(best or again),
                    "failed": "; ".join(result.failures) or "-"})
         return result
 
