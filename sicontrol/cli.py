@@ -120,7 +120,7 @@ def rewards_show(rewards: RewardsOpt = None) -> None:
     for col in ("term", "weight", "range of f", "parameters", "f"):
         table.add_column(col)
     for spec, weight, params in config.terms:
-        lo, hi = spec.bounds
+        lo, hi = spec.range_of(params)
         table.add_row(spec.name, f"{weight:g}", f"[{lo:g}, {hi:g}]",
                       ", ".join(f"{k}={v}" for k, v in params.model_dump().items()), spec.doc)
     console.print(table)

@@ -148,6 +148,9 @@ def test_stop_short_tail_keeps_a_slope_beyond_the_full_cost():
     # tail 0 (the default) is the capped term
     flat = p.model_copy(update={"tail": 0.0})
     assert stop_short(tr, flat).tolist() == pytest.approx([-0.5, -1.0, -1.0, -1.0, -1.0, 0.0])
+    # the documented range follows: the farthest stand that costs is at the influence distance
+    assert TERMS["stop_short"].range_of(p) == pytest.approx((-10.65, 0.0))
+    assert TERMS["stop_short"].range_of(flat) == pytest.approx((-1.0, 0.0))
 
 
 def test_speed_and_collision():
@@ -210,7 +213,7 @@ def test_every_term_stays_in_its_documented_range(s):
     tr = _probe([s])
     for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms:
         f = spec.fn(tr, params)
-        lo, hi = spec.bounds
+        lo, hi = spec.range_of(params)
         assert np.all(np.isfinite(f)), spec.name
         assert np.all((f >= lo - 1e-12) & (f <= hi + 1e-12)), (spec.name, f)
 

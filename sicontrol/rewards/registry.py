@@ -38,8 +38,12 @@ class TermSpec:
     name: str
     fn: Callable[[Transition, Any], np.ndarray]
     params: type[TermParams]
-    bounds: tuple[float, float]
+    bounds: tuple[float, float] | Callable[[Any], tuple[float, float]]
     doc: str
+
+    def range_of(self, params: TermParams) -> tuple[float, float]:
+        """The range of f (before weighting) under these parameters."""
+        return self.bounds(params) if callable(self.bounds) else self.bounds
 
     def values(self, tr: Transition, params: TermParams) -> np.ndarray:
         """The term's f for every case of `tr`, as an (N,) array (a scalar result broadcast)."""
@@ -50,8 +54,10 @@ class TermSpec:
 TERMS: dict[str, TermSpec] = {}
 
 
-def register_term(name: str, params: type[TermParams], bounds: tuple[float, float]):
-    """Register `fn` as reward term `name`; `bounds` is its documented range (before weighting)."""
+def register_term(name: str, params: type[TermParams],
+                  bounds: tuple[float, float] | Callable[[Any], tuple[float, float]]):
+    """Register `fn` as reward term `name`; `bounds` is its documented range (before weighting),
+    or a function of the term's parameters that gives it."""
 
     def wrap(fn: Callable[[Transition, Any], np.ndarray]):
         TERMS[name] = TermSpec(name, fn, params, bounds, (fn.__doc__ or "").strip().split("\n")[0])
@@ -150,7 +156,8 @@ def _check_weights(model: RewardsFile, file: Path | None, root) -> None:
                          file=file, field="terms", line=node_line(root, ["terms"]))
     name = model.collision_term
     w = model.terms[name].weight
-    lo, hi = TERMS[name].bounds
+    spec = TERMS[name]
+    lo, hi = spec.range_of(spec.params.model_validate(model.terms[name].params))  # valid by now
     loc = ["terms", name, "weight"]
     best = 0.0 if w == 0 else w * hi if w > 0 else w * lo  # the most a collision can be worth
     if best > 0:

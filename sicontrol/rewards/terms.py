@@ -245,7 +245,12 @@ class StopShortParams(TermParams):
                                    "much per further `scale` metres (0: it stays at 1)")
 
 
-@register_term("stop_short", StopShortParams, bounds=(-np.inf, 0.0))
+def _stop_short_range(p: StopShortParams) -> tuple[float, float]:
+    x = max(p.influence_distance - p.s0, 0.0) / p.scale  # the farthest stand that costs
+    return (-(min(x, 1.0) + p.tail * max(x - 1.0, 0.0)), 0.0)
+
+
+@register_term("stop_short", StopShortParams, bounds=_stop_short_range)
 def stop_short(tr: Transition, p: StopShortParams) -> np.ndarray | float:
     """At red, standing (v < v_stand) upstream within the influence distance with no vehicle
     between the FV and the line (gap >= d_tl): f = -(min(x, 1) + tail max(x - 1, 0)) with
