@@ -18,6 +18,7 @@ import platform
 import re
 import secrets
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -316,6 +317,11 @@ def remove_stale_staging(parent: Path) -> list[Path]:
     return removed
 
 
+# For the tests: a command whose work succeeded kills itself (SIGKILL) right before its staged
+# output is renamed into place, where a crash would leave the most behind.
+KILL_BEFORE_COMMIT_ENV = "SICONTROL_TEST_KILL_BEFORE_COMMIT"
+
+
 class StagedOutput:
     """A new output directory built in a hidden staging directory beside it and renamed into place
     only when the whole command succeeded: a failed or killed command leaves no half-written
@@ -360,6 +366,8 @@ class StagedOutput:
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
             if exc_type is None:
+                if os.environ.get(KILL_BEFORE_COMMIT_ENV):
+                    os.kill(os.getpid(), signal.SIGKILL)
                 self.path = self._commit()
         finally:
             if self._staging is not None:

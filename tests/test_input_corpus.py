@@ -20,7 +20,8 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import ROOT, sictl_inprocess
+from conftest import ROOT, cli_env, sictl_inprocess
+from sicontrol.runs import KILL_BEFORE_COMMIT_ENV
 
 SCENARIO = """name: t
 duration: 10
@@ -489,15 +490,14 @@ def test_killed_import_does_not_block_its_output(tmp_path):
     out = tmp_path / "ds"
     cmd = [sys.executable, "-m", "sicontrol.cli", "data", "import-pneuma", str(src), "--corridor",
            str(tmp_path / "c.yaml"), "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    stages: list = []
-    while proc.poll() is None and not stages:
-        stages = list(tmp_path.glob(".ds.partial-*"))
-        time.sleep(0.002)
-    assert stages, proc.stderr.read().decode()  # caught while writing
+    # Killed with the whole dataset staged, right before the rename: the moment a crash leaves
+    # the most behind (deterministic, where polling for the staging directory was a race).
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
+                          env=cli_env(**{KILL_BEFORE_COMMIT_ENV: "1"}))
+    assert proc.returncode == -9, proc.stderr
+    stages = list(tmp_path.glob(".ds.partial-*"))
+    assert len(stages) == 1 and (stages[0] / "ds" / "pairs.parquet").is_file()
     stage = stages[0]
-    os.kill(proc.pid, 9)
-    proc.wait()
     assert not out.exists()
     # Staging directories count as abandoned once their lock is free and they are a few seconds old
     # (runs.STALE_AFTER_S, so that one being created is never taken for stale): age this one.

@@ -26,7 +26,8 @@ import pytest
 import torch
 
 from sicontrol.cli import main
-from sicontrol.runs import StagedOutput, check_name, default_name, locked_dir, remove_stale_staging
+from sicontrol.runs import KILL_BEFORE_COMMIT_ENV, StagedOutput, check_name, default_name, locked_dir, \
+    remove_stale_staging
 from sicontrol.training.checkpoint import FAULT_ENV, read_checkpoint
 
 from conftest import cli_env
@@ -442,19 +443,14 @@ def test_ctrl_c_in_the_first_seconds_leaves_a_run_that_resumes(base, work):
 
 # -- outputs that are made once: staged, renamed into place ---------------------------------------
 def test_a_killed_eval_leaves_no_output_and_its_staging_is_cleaned_later(work):
-    (work / "long.yaml").write_text(SCENARIO.replace("duration: 8", "duration: 3000").replace(
-        "[8, 10, 12]", "[8, 9, 10, 11, 12, 13, 14, 15]"))
-    proc = launch(work, "eval", "-s", "long.yaml", "--out", "ev")
-    deadline = time.time() + 120
-    while time.time() < deadline and not list(work.glob(".ev.partial-*")):
-        time.sleep(0.05)
-    time.sleep(0.5)
-    proc.kill()
-    proc.communicate()
+    # Killed with every output staged, right before the rename (deterministic, where a kill
+    # after polling for the staging directory was a race with a loaded machine)
+    proc = launch(work, "eval", "-s", "tiny.yaml", "--out", "ev", **{KILL_BEFORE_COMMIT_ENV: "1"})
+    proc.communicate(timeout=600)
     assert proc.returncode == -signal.SIGKILL
     assert not (work / "ev").exists()
     staging = list(work.glob(".ev.partial-*"))
-    assert len(staging) == 1
+    assert len(staging) == 1 and (staging[0] / "ev" / "summary.csv").is_file()
     # The same --out is free; the killed command's staging goes once it is old enough
     code, out, err = sictl(work, "eval", "-s", "tiny.yaml", "--out", "ev")
     assert code == 0 and (work / "ev" / "summary.csv").is_file()
