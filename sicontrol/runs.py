@@ -317,8 +317,8 @@ def remove_stale_staging(parent: Path) -> list[Path]:
     return removed
 
 
-# For the tests: a command whose work succeeded kills itself (SIGKILL) right before its staged
-# output is renamed into place, where a crash would leave the most behind.
+# For the tests: with this set to "1", a command whose work succeeded kills itself (SIGKILL) right
+# before its staged output is renamed into place, where a crash would leave the most behind.
 KILL_BEFORE_COMMIT_ENV = "SICONTROL_TEST_KILL_BEFORE_COMMIT"
 
 
@@ -366,7 +366,7 @@ class StagedOutput:
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
             if exc_type is None:
-                if os.environ.get(KILL_BEFORE_COMMIT_ENV):
+                if os.environ.get(KILL_BEFORE_COMMIT_ENV) == "1":
                     os.kill(os.getpid(), signal.SIGKILL)
                 self.path = self._commit()
         finally:

@@ -151,6 +151,9 @@ def test_stop_short_tail_keeps_a_slope_beyond_the_full_cost():
     # the documented range follows: the farthest stand that costs is at the influence distance
     assert TERMS["stop_short"].range_of(p) == pytest.approx((-10.65, 0.0))
     assert TERMS["stop_short"].range_of(flat) == pytest.approx((-1.0, 0.0))
+    # an influence distance inside the knee: the farthest stand costs (5 - 2)/5 = 0.6
+    assert TERMS["stop_short"].range_of(p.model_copy(update={"influence_distance": 5.0})) == \
+        pytest.approx((-0.6, 0.0))
 
 
 def test_speed_and_collision():
@@ -211,7 +214,9 @@ def _probe(states: list[dict]) -> Transition:
 @given(s=state)
 def test_every_term_stays_in_its_documented_range(s):
     tr = _probe([s])
-    for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms:
+    tailed = StopShortParams(s0=2.0, scale=5.0, v_stand=1.0, influence_distance=200.0, tail=0.25)
+    for spec, _, params in load_rewards().terms + load_rewards("rewards_learning.yaml").terms + [
+            (TERMS["stop_short"], 3.0, tailed)]:
         f = spec.fn(tr, params)
         lo, hi = spec.range_of(params)
         assert np.all(np.isfinite(f)), spec.name
@@ -255,6 +260,11 @@ STOP = """terms:
      "less than or equal to 100"),
     (GOOD.replace("threshold: 4.0", "threshold: 1.0e7"), "terms.ttc.params.threshold",
      "less than or equal to 1000000"),
+    (STOP.format(scale="5.0, tail: -1", v=1.0), "terms.stop_short.params.tail",
+     "greater than or equal to 0"),
+    (GOOD.replace("ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}",
+                  "efficiency: {weight: 1, params: {s0: 2, T: 1.5, sigma: 11, range: 200, "
+                  "leader: real}}"), "terms.efficiency.params.sigma", "less than or equal to 10"),
     (GOOD.replace("ttc: {weight: 1.5, params: {threshold: 4.0, leader: real}}",
                   "acceleration: {weight: 1, params: {a_min: -400, a_max: 2, accel: applied}}"),
      "terms.acceleration.params.a_min", "greater than or equal to -20"),

@@ -26,8 +26,8 @@ import pytest
 import torch
 
 from sicontrol.cli import main
-from sicontrol.runs import KILL_BEFORE_COMMIT_ENV, StagedOutput, check_name, default_name, locked_dir, \
-    remove_stale_staging
+from sicontrol.runs import (KILL_BEFORE_COMMIT_ENV, StagedOutput, check_name, default_name,
+                            locked_dir, remove_stale_staging)
 from sicontrol.training.checkpoint import FAULT_ENV, read_checkpoint
 
 from conftest import cli_env
@@ -124,8 +124,8 @@ def work(base, tmp_path) -> Path:
 # -- class 4: names never reach outside runs/ ----------------------------------------------------
 @pytest.mark.parametrize("name", ["../../x", "ABSOLUTE", "", ".hidden", "a/b", "-rf", "x" * 200])
 def test_a_run_name_is_one_safe_component(work, name):
-    # an absolute path of this test's own, so that nothing else on the machine can make it exist
-    absolute = work.parent / "absolute-target"
+    # an absolute path named after this test's folder, so that nothing else can make it exist
+    absolute = work.parent / f"absolute-{work.name}"
     name = str(absolute) if name == "ABSOLUTE" else name
     before, parent = tree(work), sorted(os.listdir(work.parent))
     code, out, err = sictl(work, "train", "--config", "ddpg.yaml", "--name", name)
@@ -137,7 +137,7 @@ def test_a_run_name_is_one_safe_component(work, name):
                            "--name", name)
     assert code == 2
     one_error_line(err, "--name")
-    assert tree(work) == before
+    assert tree(work) == before and not absolute.exists()
 
 
 def test_a_scenario_name_cannot_send_the_default_output_outside_runs(work):

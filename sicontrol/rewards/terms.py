@@ -241,13 +241,14 @@ class StopShortParams(TermParams):
     scale: PositiveDistance = Field(description="standing this much farther back than s0 costs |f| = 1 (m)")
     v_stand: PositiveSpeed = Field(description="below this speed the FV counts as standing (m/s)")
     influence_distance: PositiveDistance = Field(description="the signal acts within d_tl <= this (m)")
-    tail: NonNegativeFloat = Field(0.0, le=MAX_GAIN, description="beyond s0 + scale the cost keeps rising by this "
-                                   "much per further `scale` metres (0: it stays at 1)")
+    tail: NonNegativeFloat = Field(0.0, le=MAX_GAIN, description=(
+        "beyond s0 + scale the cost keeps rising by this much per further `scale` metres (0: it "
+        "stays at 1)"))
 
 
 def _stop_short_range(p: StopShortParams) -> tuple[float, float]:
     x = max(p.influence_distance - p.s0, 0.0) / p.scale  # the farthest stand that costs
-    return (-(min(x, 1.0) + p.tail * max(x - 1.0, 0.0)), 0.0)
+    return (0.0 - (min(x, 1.0) + p.tail * max(x - 1.0, 0.0)), 0.0)  # 0.0 - x: never -0
 
 
 @register_term("stop_short", StopShortParams, bounds=_stop_short_range)

@@ -112,7 +112,9 @@ class ModelSelection(BaseCallback):
             # bars may have changed since it was kept (a run from before the speed bar, or the
             # lexicographic order). Deterministic: with the same bars, the same key as then.
             self.best_key = self._measure(self.run_dir / BEST).key
-            self.kept_at = json.loads((self.run_dir / BEST_STATE).read_text()).get("num_timesteps")
+            state = self.run_dir / BEST_STATE  # absent if killed between the two writes below
+            self.kept_at = json.loads(state.read_text()).get("num_timesteps") \
+                if state.is_file() else None
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
