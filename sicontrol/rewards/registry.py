@@ -123,7 +123,7 @@ def parse_rewards(data: dict[str, Any], file: Path | None = None, root=None) -> 
         except Exception as exc:  # noqa: BLE001 - a user's module failing to import is bad input
             raise InputError(f"cannot import '{imp}': {exc}", file=file, field=f"imports.{i}",
                              line=node_line(root, ["imports", i])) from None
-    terms = []
+    terms, validated = [], {}
     for name, entry in model.terms.items():
         loc = ["terms", name]
         if name not in TERMS:
@@ -140,24 +140,25 @@ def parse_rewards(data: dict[str, Any], file: Path | None = None, root=None) -> 
             raise InputError(f"{err.message} (term '{name}' takes: {expected})", file=file,
                              field=field, line=node_line(root, loc + ["params"] +
                                                           (err.field.split(".") if err.field else [])))
+        validated[name] = params
         if entry.weight != 0:
             terms.append((spec, float(entry.weight), params))
     if model.collision_term not in model.terms:
         raise InputError(f"collision_term '{model.collision_term}' is not among the terms",
                          file=file, field="collision_term", line=node_line(root, ["collision_term"]))
-    _check_weights(model, file, root)
+    _check_weights(model, validated, file, root)
     return RewardConfig(terms=terms, collision_term=model.collision_term, source=file)
 
 
-def _check_weights(model: RewardsFile, file: Path | None, root) -> None:
+def _check_weights(model: RewardsFile, params: dict[str, TermParams], file: Path | None, root
+                   ) -> None:
     """Refuse a composite that rewards crashing or is zero everywhere; warn on a free collision."""
     if all(entry.weight == 0 for entry in model.terms.values()):
         raise InputError("every weight is 0: the reward would be 0 whatever the vehicle does",
                          file=file, field="terms", line=node_line(root, ["terms"]))
     name = model.collision_term
     w = model.terms[name].weight
-    spec = TERMS[name]
-    lo, hi = spec.range_of(spec.params.model_validate(model.terms[name].params))  # valid by now
+    lo, hi = TERMS[name].range_of(params[name])
     loc = ["terms", name, "weight"]
     best = 0.0 if w == 0 else w * hi if w > 0 else w * lo  # the most a collision can be worth
     if best > 0:

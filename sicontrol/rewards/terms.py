@@ -246,9 +246,14 @@ class StopShortParams(TermParams):
         "stays at 1)"))
 
 
+def _stop_short_cost(x, tail: float):
+    """|f| of a stand x = (d_tl - s0)/scale back (x >= 0; an array or a float)."""
+    return np.minimum(x, 1.0) + tail * np.maximum(x - 1.0, 0.0)
+
+
 def _stop_short_range(p: StopShortParams) -> tuple[float, float]:
     x = max(p.influence_distance - p.s0, 0.0) / p.scale  # the farthest stand that costs
-    return (0.0 - (min(x, 1.0) + p.tail * max(x - 1.0, 0.0)), 0.0)  # 0.0 - x: never -0
+    return (0.0 - float(_stop_short_cost(x, p.tail)), 0.0)  # 0.0 - x: never -0
 
 
 @register_term("stop_short", StopShortParams, bounds=_stop_short_range)
@@ -262,11 +267,7 @@ def stop_short(tr: Transition, p: StopShortParams) -> np.ndarray | float:
     # d_tl is NaN without a signal, so those compare False.
     standing = ((s.phase == RED) & (s.fv_v < p.v_stand) & (s.d_tl > p.s0)
                 & (s.d_tl <= p.influence_distance) & (s.gap >= s.d_tl))
-
-    def f(d):
-        x = (d - p.s0) / p.scale
-        return -(np.minimum(x, 1.0) + p.tail * np.maximum(x - 1.0, 0.0))
-    return masked(standing, f, s.d_tl)
+    return masked(standing, lambda d: -_stop_short_cost((d - p.s0) / p.scale, p.tail), s.d_tl)
 
 
 @register_term("shield", NoParams, bounds=(-1.0, 0.0))
