@@ -17,19 +17,18 @@ import argparse
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
-from sicontrol.training.config import Smoothness, load_algo_config
+from sicontrol.training.config import AlgoConfig, Smoothness, load_algo_config
 from sicontrol.training.run import build_model, make_env
 
 
-def timed_learn(algo: str, temporal: float | None, decisions: int, seed: int) -> float:
+def timed_learn(config: AlgoConfig, decisions: int, seed: int) -> float:
     """Wall seconds of `decisions` decisions of learning (the random warm-up excluded)."""
-    config = load_algo_config(algo)
-    config = config.model_copy(update={
-        "seed": seed, "smoothness": None if temporal is None else Smoothness(temporal=temporal)})
+    config = config.model_copy(update={"seed": seed})
     env = make_env(config)
     with tempfile.TemporaryDirectory() as tmp:
         model = build_model(config, env, Path(tmp))
@@ -41,6 +40,17 @@ def timed_learn(algo: str, temporal: float | None, decisions: int, seed: int) ->
         wall = time.perf_counter() - t0
     env.close()
     return wall
+
+
+def alternate(config_for: Callable[[bool], AlgoConfig], decisions: int,
+              repeats: int) -> tuple[float, float]:
+    """Median learning walls (s) of `config_for(False)` and `config_for(True)`, trained
+    alternately `repeats` times each (the order flipped every repeat)."""
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    for r in range(repeats):
+        for on in ((False, True) if r % 2 == 0 else (True, False)):
+            walls[on].append(timed_learn(config_for(on), decisions, seed=r))
+    return statistics.median(walls[False]), statistics.median(walls[True])
 
 
 def main() -> None:
@@ -56,12 +66,9 @@ def main() -> None:
     print("| algorithm | median wall off (s) | median wall on (s) | on / off |")
     print("|---|---|---|---|")
     for algo in args.algos:
-        walls: dict[bool, list[float]] = {False: [], True: []}
-        for r in range(args.repeats):
-            for on in ((False, True) if r % 2 == 0 else (True, False)):
-                walls[on].append(timed_learn(algo, args.temporal if on else None,
-                                             args.decisions, seed=r))
-        off, on = statistics.median(walls[False]), statistics.median(walls[True])
+        off, on = alternate(lambda on: load_algo_config(algo).model_copy(update={
+            "smoothness": Smoothness(temporal=args.temporal) if on else None}),
+            args.decisions, args.repeats)
         print(f"| {algo} | {off:.1f} | {on:.1f} | {on / off:.2f} |", flush=True)
 
 

@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from sicontrol.leaders import LeaderTraces, build_leader_traces
 from sicontrol.loop import (OBS_BOUND, ActionSpan, Decision, DecisionLoop, ObservationSpec,
-                           RewardFn, check_action_span)
+                           Residual, RewardFn, check_action_span, observation_size)
 from sicontrol.rewards import CompositeReward, RewardConfig, resolve_rewards
 from sicontrol.scenario import Case, Scenario, ScenarioCases, load_cases
 from sicontrol.signal import PHASE_LABELS
@@ -36,7 +36,8 @@ class _Setup:
     def __init__(self, scenario: str | Path | Scenario | ScenarioCases | None,
                  rewards: str | Path | RewardConfig | RewardFn | None,
                  decision_interval: float | None, max_change: float | None,
-                 observation: ObservationSpec | dict | None, action_span: ActionSpan = "limits"):
+                 observation: ObservationSpec | dict | None, action_span: ActionSpan = "limits",
+                 residual: Residual | dict | None = None):
         loaded = scenario if isinstance(scenario, ScenarioCases) else \
             load_cases(scenario or DEFAULT_SCENARIO)
         self.scenario, self.cases = loaded.scenario, loaded.cases
@@ -47,15 +48,18 @@ class _Setup:
         else:
             self.reward_fn = CompositeReward(resolve_rewards(rewards, self.scenario))
         self.decision_interval = decision_interval
-        check_action_span(action_span, max_change)  # here, not at the first reset
+        self.residual = residual if residual is None or isinstance(residual, Residual) else \
+            Residual.model_validate(residual)
+        check_action_span(action_span, max_change, self.residual)  # here, not at the first reset
         self.max_change = max_change
         self.action_span = action_span
         self.observation = observation if isinstance(observation, ObservationSpec) else \
             ObservationSpec.model_validate(observation or {})
         self.capacity = max(c.scenario.n_steps for c in self.cases)
         self.scenario_dt = self.cases[0].scenario.dt
-        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND,
-                                                shape=(self.observation.size,), dtype=np.float32)
+        size = observation_size(self.observation, self.residual)
+        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(size,),
+                                                dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
     def pick_case(self, rng: np.random.Generator, options: dict[str, Any] | None) -> Case:
@@ -76,7 +80,8 @@ class _Setup:
     def loop(self, cases: list[Case], leaders: LeaderTraces | None) -> DecisionLoop:
         sim = Simulator(cases, leaders, capacity=self.capacity)
         return DecisionLoop(sim, self.reward_fn, self.decision_interval, self.max_change,
-                            self.observation, action_span=self.action_span)
+                            self.observation, action_span=self.action_span,
+                            residual=self.residual)
 
 
 class _Prefetch:
@@ -128,15 +133,17 @@ class SignalisedIntersectionEnv(gym.Env):
                  rewards: str | Path | RewardConfig | RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
                  observation: ObservationSpec | dict | None = None,
-                 action_span: ActionSpan = "limits"):
+                 action_span: ActionSpan = "limits", residual: Residual | dict | None = None):
         """`rewards`: a rewards file, a RewardConfig, or any callable Transition -> {'reward': ...};
         by default the scenario's own rewards file, else the shipped rewards.yaml.
         `decision_interval` (s): the action is held for that long (physics stays at dt).
         `max_change` (m/s^2): the action is the change of acceleration per decision;
-        `action_span='effective'` spans only the changes that take effect (`loop.change_span`).
+        `action_span='effective'` spans only the changes that take effect (`loop.change_span`);
+        `residual` (a `loop.Residual` or its fields) makes the action a bounded correction to a
+        car-following law.
         `observation`: an `ObservationSpec` (or its fields as a dict)."""
         self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation,
-                            action_span)
+                            action_span, residual)
         self.scenario, self.cases = self.setup.scenario, self.setup.cases
         self.observation_space = self.setup.observation_space
         self.action_space = self.setup.action_space
@@ -179,13 +186,13 @@ class SignalisedIntersectionVectorEnv(gym.vector.VectorEnv):
                  rewards: str | Path | RewardConfig | RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
                  observation: ObservationSpec | dict | None = None, infos: bool = True,
-                 action_span: ActionSpan = "limits"):
+                 action_span: ActionSpan = "limits", residual: Residual | dict | None = None):
         """As `SignalisedIntersectionEnv`, for `num_envs` slots. `infos=False` skips building the
         per-step info arrays (the SB3 adapter builds its own)."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.setup = _Setup(scenario, rewards, decision_interval, max_change, observation,
-                            action_span)
+                            action_span, residual)
         self.num_envs = num_envs
         self.single_observation_space = self.setup.observation_space
         self.single_action_space = self.setup.action_space

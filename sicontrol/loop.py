@@ -10,9 +10,10 @@ for all cases).
 
 Observation (float32, each scaled to order 1): v / v_limit, dv / v_limit, gap / sensor_range,
 d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle,
-the last applied acceleration / max|a| and log(1 + d_tl) / log(1 + sensor_range). With no LV in
-sensor range the gap reads the range and dv = 0; with no signal, or once the FV is past the stop
-line, d_tl reads the range and the light is all zeros.
+the last applied acceleration / max|a| and log(1 + d_tl) / log(1 + sensor_range), and, with a
+residual action, the residual / its span, last. With no LV in sensor range the gap reads the range
+and dv = 0; with no signal, or once the FV is past the stop line, d_tl reads the range and the
+light is all zeros.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from typing import Literal, Optional, Union
 import numpy as np
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
-from sicontrol.inputs import StrictModel
+from sicontrol.controllers import FollowingController, make_controller
+from sicontrol.inputs import MAX_ACCEL, InputError, StrictModel
 from sicontrol.signal import AMBER, GREEN, RED
 from sicontrol.simulator import Simulator, Transition
 
@@ -38,6 +40,39 @@ RewardFn = Callable[[Transition], dict[str, np.ndarray]]
 # How a change-of-acceleration action spans its range: 'limits', u x max_change clipped to
 # [a_min, a_max]; 'effective', linearly over the changes that take effect (`change_span`).
 ActionSpan = Literal["limits", "effective"]
+
+
+class Residual(StrictModel):
+    """The action as a bounded correction to a car-following law (residual policy learning):
+    every physics step a = clip(base(state) + r, a_min, a_max), the residual r (m/s^2) changed by
+    the action once per decision, r' = clip(r + u x max_change, -span, span), and 0 at a reset
+    (docs/model.md, "Residual action")."""
+
+    base: str = Field("idm", description="the car-following law the residual corrects, as a "
+                      "controller spec of idm, acc or gipps ('idm:T=1.2'), re-evaluated every "
+                      "physics step on the effective leader")
+    span: PositiveFloat = Field(1.0, le=MAX_ACCEL, description="the residual's bound (m/s^2)")
+
+    @field_validator("base")
+    @classmethod
+    def _base(cls, spec: str) -> str:
+        base_controller(spec)
+        return spec
+
+
+def base_controller(spec: str) -> FollowingController:
+    """The following law of a residual's `base` spec; a ValueError (a field error) otherwise."""
+    if "shield" in spec.partition(":")[2]:
+        raise ValueError(f"{spec!r}: the shield is the scenario's and acts on the sum, not on "
+                         "the base law")
+    try:
+        controller = make_controller(spec)
+    except InputError as exc:
+        raise ValueError(f"{spec!r}: {exc.message}") from None
+    if not isinstance(controller, FollowingController):
+        raise ValueError(f"{spec!r}: expected a car-following law (idm, acc or gipps), which "
+                         "needs no state of its own")
+    return controller
 
 
 class ObservationSpec(StrictModel):
@@ -75,13 +110,19 @@ class ObservationSpec(StrictModel):
                 + int(self.line_stop_decel is not None))
 
 
-def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
-    """The (N, D) observation batch of the simulator's current snapshot."""
+def observation_size(spec: ObservationSpec, residual: Residual | None = None) -> int:
+    """Features per observation: the spec's, and the residual's with a residual action."""
+    return spec.size + int(residual is not None)
+
+
+def observe(sim: Simulator, spec: ObservationSpec, extra: int = 0) -> np.ndarray:
+    """The (N, D) observation batch of the simulator's current snapshot; `extra` columns after
+    the spec's are left 0 for the decision loop's own features."""
     s, c = sim.state, sim.c
     rng = spec.sensor_range
     seen = s.gap <= rng
     signal_here = sim.has_signal & (s.fv_x < 0.0)
-    obs = np.empty((sim.n, spec.size))
+    obs = np.empty((sim.n, spec.size + extra))
     obs[:, 0] = s.fv_v / c.v_limit
     obs[:, 1] = np.where(seen, s.dv, 0.0) / c.v_limit
     obs[:, 2] = np.where(seen, s.gap, rng) / rng
@@ -111,6 +152,7 @@ def observe(sim: Simulator, spec: ObservationSpec) -> np.ndarray:
         obs[:, j] = need / np.abs(c.a_min)
         j += 1
     assert j == spec.size
+    obs[:, j:] = 0.0  # the loop's own features (the residual) follow
     np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
     return obs.astype(np.float32)
 
@@ -142,14 +184,22 @@ def change_span(v: np.ndarray, a_prev: np.ndarray, max_change: float,
     return np.minimum(np.maximum(lo, -v / hold), hi), hi
 
 
-def check_action_span(action_span: str, max_change: float | None) -> None:
-    """Refuse an unknown span, and 'effective' without change-of-acceleration actions (the one
-    place the rule lives: the env, the loop and the algorithm file all ask here)."""
+def check_action_span(action_span: str, max_change: float | None,
+                      residual: Residual | None = None) -> None:
+    """Refuse an unknown span, 'effective' without change-of-acceleration actions, and a residual
+    without max_change or with 'effective' (the one place the rules live: the env, the loop and
+    the algorithm file all ask here)."""
     if action_span not in ("limits", "effective"):
         raise ValueError(f"action_span: expected 'limits' or 'effective', got {action_span!r}")
     if action_span == "effective" and max_change is None:
         raise ValueError("action_span: 'effective' spans changes of acceleration; it needs "
                          "max_change (m/s^2)")
+    if residual is not None and max_change is None:
+        raise ValueError("residual: the action changes the residual by up to max_change per "
+                         "decision; it needs max_change (m/s^2)")
+    if residual is not None and action_span != "limits":
+        raise ValueError("residual: spans the residual's own range; it takes action_span "
+                         "'limits'")
 
 
 def decision_steps(decision_interval: float | None, dt: float) -> int:
@@ -181,14 +231,18 @@ class DecisionLoop:
     `max_change` (m/s^2), changes of acceleration per decision from the last applied acceleration,
     the one the agent observes (docs/model.md says why not from its last command); with
     `action_span='effective'` those changes span only the ones that take effect (`change_span`).
+    With a `residual` (normalised actions only) the action changes a bounded residual on a
+    car-following law instead (`Residual`); the loop keeps each slot's residual and observes it.
     `normalised=False` takes accelerations in m/s^2 (classical controllers, the human replay).
     """
 
     def __init__(self, sim: Simulator, reward: RewardFn | None = None,
                  decision_interval: float | None = None, max_change: float | None = None,
                  observation: ObservationSpec | None = None, normalised: bool = True,
-                 action_span: ActionSpan = "limits"):
-        check_action_span(action_span, max_change)
+                 action_span: ActionSpan = "limits", residual: Residual | None = None):
+        check_action_span(action_span, max_change, residual)
+        if residual is not None and not normalised:
+            raise ValueError("residual: a correction the agent's normalised action sets")
         self.sim = sim
         self.reward = reward
         self.repeat = decision_steps(decision_interval, sim.dt)
@@ -196,6 +250,9 @@ class DecisionLoop:
         self.observation = observation or ObservationSpec()
         self.normalised = normalised
         self.action_span = action_span
+        self.residual = residual
+        self.base = base_controller(residual.base) if residual is not None else None
+        self.r = np.zeros(sim.n)  # each slot's residual (m/s^2)
 
     @property
     def n(self) -> int:
@@ -206,17 +263,31 @@ class DecisionLoop:
         """Slots back to t = 0 (with new cases, and their leader traces, if given); returns the
         observation of every slot."""
         self.sim.reset(indices, cases, leaders)
+        if indices is None:
+            self.r = np.zeros(self.sim.n)
+        else:
+            self.r = self.r.copy()
+            self.r[np.asarray(indices, dtype=int)] = 0.0
         return self.observe()
 
     def observe(self) -> np.ndarray:
-        return observe(self.sim, self.observation)
+        if self.residual is None:
+            return observe(self.sim, self.observation)
+        obs = observe(self.sim, self.observation, extra=1)
+        obs[:, -1] = (self.r / self.residual.span).astype(np.float32)
+        return obs
 
     def accelerations(self, action: np.ndarray) -> np.ndarray:
-        """The acceleration (m/s^2) each slot's action asks for."""
+        """The acceleration (m/s^2) each slot's action asks for; with a residual, the residual
+        (m/s^2) it sets, which `step` adds to the base law's acceleration every physics step."""
         c = self.sim.c
         if not self.normalised:
             return np.asarray(action, dtype=float).reshape(self.n)
         u = np.asarray(action, dtype=float).reshape(self.n)
+        if self.residual is not None:
+            u = np.minimum(np.maximum(u, -1.0), 1.0)
+            span = self.residual.span
+            return np.minimum(np.maximum(self.r + u * self.max_change, -span), span)
         if self.max_change is None:
             return action_to_accel(u, c.a_min, c.a_max)
         u = np.minimum(np.maximum(u, -1.0), 1.0)
@@ -239,6 +310,9 @@ class DecisionLoop:
         sim, n = self.sim, self.n
         accel = self.accelerations(action)
         running = ~sim.done if skip is None else ~sim.done & ~skip
+        if self.residual is not None:
+            r = accel
+            self.r = np.where(running, r, self.r)
         zeros = np.zeros(n, dtype=bool)
         shield, red, collision = zeros, zeros, zeros
         reward = np.zeros(n)
@@ -249,6 +323,9 @@ class DecisionLoop:
             for j in range(self.repeat):
                 if j and not (~sim.done & running).any():
                     break
+                if self.base is not None:
+                    accel = np.minimum(np.maximum(self.base.act(sim.state) + r, sim.c.a_min),
+                                       sim.c.a_max)
                 tr = sim.step(accel, enforce_limits=enforce_limits,
                               replay=replay() if replay is not None else None, skip=skip)
                 parts = self.reward(tr) if self.reward is not None else None

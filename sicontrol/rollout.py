@@ -35,7 +35,8 @@ class Policy(Protocol):
     """A trained agent: normalised actions for an (N, D) observation batch, once per decision.
 
     An `action_span` attribute ('limits' or 'effective', `loop.ActionSpan`) is optional: without
-    one the changes of acceleration span their limits, as they did before the option existed."""
+    one the changes of acceleration span their limits, as they did before the option existed; so
+    is a `residual` (`loop.Residual`): without one the action is not a correction to a law."""
 
     name: str
     observation: ObservationSpec
@@ -112,7 +113,8 @@ def make_loop(sim: Simulator, driver: Controller | Policy, reward: RewardFn | No
     if isinstance(driver, Policy):
         return DecisionLoop(sim, reward, driver.decision_interval, driver.max_change,
                             driver.observation, normalised=True,
-                            action_span=getattr(driver, "action_span", "limits"))
+                            action_span=getattr(driver, "action_span", "limits"),
+                            residual=getattr(driver, "residual", None))
     return DecisionLoop(sim, reward, None, None, normalised=False)
 
 

@@ -11,7 +11,8 @@ from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_v
 
 from sicontrol.inputs import MAX_ACCEL, MAX_GAIN, MAX_TIME, FileModel, InputError, Seed, \
     StrictModel, finite_tree, format_loc, load_model, validation_to_input_error, warn_input
-from sicontrol.loop import ActionSpan, ObservationSpec, check_action_span
+from sicontrol.loop import (ActionSpan, ObservationSpec, Residual, check_action_span,
+                            observation_size)
 
 if TYPE_CHECKING:
     from sicontrol.rewards import RewardConfig
@@ -117,6 +118,9 @@ class AlgoConfig(FileModel):
     action_span: ActionSpan = Field("limits", description=(
         "with max_change: 'limits' (u x max_change, clipped to [a_min, a_max]) or 'effective' "
         "(u spans linearly the changes that take effect over the decision; docs/model.md)"))
+    residual: Residual | None = Field(None, description=(
+        "act on a bounded correction to a car-following law ({base: idm, span: 1.0}; the "
+        "correction changes by up to max_change per decision; docs/model.md); null: off"))
     observation: ObservationSpec = Field(default_factory=ObservationSpec)
     selection: Selection | None = Field(
         default_factory=Selection, description="keep the best policy on validation scenarios as "
@@ -133,7 +137,7 @@ class AlgoConfig(FileModel):
     def _algo_parts(self) -> AlgoConfig:
         if self.algo != "sac" and self.entropy is not None:
             raise ValueError(f"entropy: only SAC has a temperature, not {self.algo}")
-        check_action_span(self.action_span, self.max_change)
+        check_action_span(self.action_span, self.max_change, self.residual)
         bad = finite_tree(self.sb3)
         if bad is not None:
             raise ValueError(f"sb3.{format_loc(bad[0])}: must be a finite number (got {bad[1]})")
@@ -149,7 +153,7 @@ class AlgoConfig(FileModel):
             raise ValueError(f"hyperparameters.buffer_size: {h.buffer_size:,} transitions (about "
                              f"{h.buffer_size * 90 / 2**30:,.1f} GiB) exceed limits.max_buffer_size "
                              f"({lim.max_buffer_size:,}); set limits.max_buffer_size to allow more")
-        size = network_parameters(h.net_arch, self.observation.size + 1)
+        size = network_parameters(h.net_arch, observation_size(self.observation, self.residual) + 1)
         if size > lim.max_parameters:
             raise ValueError(f"hyperparameters.net_arch: about {size:,} weights per network "
                              f"(layers {h.net_arch}) exceed limits.max_parameters "

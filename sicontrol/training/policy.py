@@ -119,6 +119,7 @@ class TrainedPolicy:
         self.decision_interval = config.decision_interval
         self.max_change = config.max_change
         self.action_span = config.action_span
+        self.residual = config.residual
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Normalised actions (N,) for an (N, D) batch."""

@@ -46,7 +46,7 @@ def make_env(config: AlgoConfig, inputs: TrainingInputs | None = None) -> LoopVe
     return LoopVecEnv(config.n_envs, reward_scale=config.reward_scale, scenario=inputs.scenario,
                       rewards=inputs.rewards, decision_interval=config.decision_interval,
                       max_change=config.max_change, observation=config.observation,
-                      action_span=config.action_span)
+                      action_span=config.action_span, residual=config.residual)
 
 
 def action_scale(env: LoopVecEnv) -> float:

@@ -1,0 +1,138 @@
+"""The residual action: a bounded correction, changed once per decision, to a car-following law
+re-evaluated every physics step (sicontrol.loop.Residual, docs/model.md "Residual action")."""
+
+import numpy as np
+import pytest
+
+from sicontrol.controllers import make_controller
+from sicontrol.env import SignalisedIntersectionEnv, SignalisedIntersectionVectorEnv
+from sicontrol.leaders import build_leader_traces
+from sicontrol.loop import DecisionLoop, ObservationSpec, Residual
+from sicontrol.rollout import rollout
+from sicontrol.scenario import expand_cases, load_cases, load_scenario
+from sicontrol.simulator import Simulator
+
+
+def _sim(cases):
+    cap = max(c.scenario.n_steps for c in cases)
+    return Simulator(cases, build_leader_traces(cases, cap, cases[0].scenario.dt), capacity=cap)
+
+
+@pytest.mark.parametrize("scenario, base", [("hard_brake", "idm"), ("signal_matrix", "idm"),
+                                             ("signal_matrix", "gipps"),
+                                             ("signal_matrix", "idm:T=1.0,s0=3")])
+def test_a_zero_residual_drives_exactly_as_its_base_law(scenario, base):
+    # The base law as a classical controller (every physics step, in rollout) is the second
+    # method: with u = 0 for ever the residual stays 0 and the FV must follow the same track.
+    cases = load_cases(scenario).cases[:12]
+    sim = _sim(cases)
+    loop = DecisionLoop(sim, None, 0.4, 0.25, ObservationSpec(), residual=Residual(base=base))
+    loop.reset()
+    ends = []
+    while not sim.done.all():
+        loop.step(np.zeros(sim.n))
+        ends.append(sim.fv_x.copy())
+    track = rollout(cases, make_controller(base)).trajectories
+    for i, case in enumerate(cases):
+        x = track[track["case"] == case.index]["fv_x"].to_numpy()[1:]  # row 0 is t = 0
+        mine = np.array([e[i] for e in ends])[: len(x[9::10])]
+        assert len(mine) > 10
+        np.testing.assert_array_equal(mine, x[9::10][: len(mine)])
+
+
+def test_the_residual_changes_by_max_change_within_its_span_and_adds_to_idm():
+    cases = expand_cases(load_scenario("hard_brake"))  # a_min -4, a_max 2 m/s^2
+    sim = _sim(cases * 4)
+    loop = DecisionLoop(sim, None, 0.4, 0.25, residual=Residual(span=0.3))
+    loop.reset()
+    # from r = 0: u x 0.25, clipped to +-0.3
+    assert loop.accelerations(np.array([0.5, 1.0, -1.0, -0.2])) == pytest.approx(
+        [0.125, 0.25, -0.25, -0.05])
+    loop.r = np.array([0.2, -0.2, 0.1, 0.0])
+    assert loop.accelerations(np.array([1.0, -1.0, -0.2, 2.0])) == pytest.approx(
+        [0.3, -0.3, 0.05, 0.25])
+    # The first physics step's command is IDM by hand plus the residual: the FV at 11 m/s, 25 m
+    # behind the LV (v0 15, T 1.5 s, s0 2 m, a 2, b 2 m/s^2, delta 4)
+    loop.reset()
+    s = sim.state
+    v, gap, v_l = s.fv_v[0], s.gap[0], s.lv_v[0]
+    assert (v, gap) == (11.0, 25.0)
+    s_star = 2.0 + max(0.0, v * 1.5 + v * (v - v_l) / (2.0 * np.sqrt(4.0)))
+    idm = 2.0 * (1.0 - (v / 15.0) ** 4 - (s_star / gap) ** 2)
+    d = loop.step(np.array([1.0, -1.0, 0.0, 0.4]))
+    assert loop.r == pytest.approx([0.25, -0.25, 0.0, 0.1])
+    assert loop.repeat == 10 and d.stepped.all()
+    loop.reset()
+    tr = sim.step(np.clip(idm + np.array([0.25, -0.25, 0.0, 0.1]), -4.0, 2.0))
+    np.testing.assert_allclose(tr.a_cmd, idm + np.array([0.25, -0.25, 0.0, 0.1]), atol=1e-12)
+    loop.reset()
+    seen = []
+    loop.step(np.array([1.0, -1.0, 0.0, 0.4]), on_step=lambda t, _: seen.append(t.a_cmd.copy()))
+    np.testing.assert_allclose(seen[0], tr.a_cmd, atol=1e-12)
+
+
+def test_the_residual_is_observed_and_a_reset_slot_starts_from_zero():
+    venv = SignalisedIntersectionVectorEnv(2, "hard_brake", decision_interval=0.4, max_change=0.25,
+                                           residual={"span": 0.6})
+    plain = SignalisedIntersectionVectorEnv(2, "hard_brake", decision_interval=0.4, max_change=0.25)
+    assert venv.single_observation_space.shape[0] == plain.single_observation_space.shape[0] + 1
+    obs, _ = venv.reset(seed=0)
+    assert obs[:, -1].tolist() == [0.0, 0.0]
+    for k in range(1, 5):  # +0.25 per decision up to the span of 0.6
+        obs, *_ = venv.step(np.ones((2, 1), dtype=np.float32))
+        assert obs[:, -1] == pytest.approx([min(0.25 * k, 0.6) / 0.6] * 2)
+    venv.loop.reset([0])
+    assert venv.loop.r.tolist() == [0.0, 0.6]
+    assert venv.loop.observe()[:, -1] == pytest.approx([0.0, 1.0])
+    # the single env too, across an episode's reset
+    env = SignalisedIntersectionEnv("hard_brake", decision_interval=0.4, max_change=0.25,
+                                    residual=Residual())
+    env.reset(seed=1)
+    env.step(np.array([1.0], dtype=np.float32))
+    assert env.reset(seed=1)[0][-1] == 0.0
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"residual": Residual()}, "needs max_change"),
+    ({"residual": Residual(), "max_change": 0.25, "action_span": "effective"}, "'limits'"),
+])
+def test_residual_without_change_actions_or_over_the_effective_span_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SignalisedIntersectionEnv("hard_brake", decision_interval=0.4, **kwargs)
+
+
+@pytest.mark.parametrize("base, match", [
+    ("glosa", "car-following law"), ("constant", "car-following law"),
+    ("human", "car-following law"), ("idm:shield=off", "shield"), ("idm:T=-1", "T"),
+    ("nope", "unknown controller"),
+])
+def test_a_base_that_is_not_a_stateless_following_law_is_refused(base, match):
+    with pytest.raises(ValueError, match=match):
+        Residual(base=base)
+
+
+def test_the_shipped_residual_files_reach_training_and_evaluation():
+    from sicontrol.training.config import load_algo_config
+    from sicontrol.training.run import make_env
+    for name in ("ddpg-residual", "sac-residual", "td3-residual"):
+        cfg = load_algo_config(name)
+        assert cfg.residual == Residual(base="idm", span=1.0) and cfg.max_change == 0.25
+        assert cfg.action_span == "limits"
+    venv = make_env(cfg).venv  # building the training mix takes a while: the last file only
+    venv.reset(seed=0)
+    assert venv.loop.residual == cfg.residual
+    assert venv.single_observation_space.shape[0] == cfg.observation.size + 1
+
+    class Stub:  # a policy that always asks for +1: its residual climbs to the span
+        name, observation, decision_interval, max_change = "stub", ObservationSpec(), 0.4, 0.25
+        residual = Residual(span=0.5)
+
+        def actions(self, obs):
+            assert obs.shape[1] == ObservationSpec().size + 1
+            return np.ones(len(obs))
+
+    cases = expand_cases(load_scenario("hard_brake"))
+    with_r = rollout(cases, Stub()).trajectories
+    idm = rollout(cases, make_controller("idm")).trajectories
+    # the first decision sets r = 0.25: the first step's command is IDM's from the same state + 0.25
+    assert with_r["fv_a_cmd"].iloc[1] == pytest.approx(idm["fv_a_cmd"].iloc[1] + 0.25)
