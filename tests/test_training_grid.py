@@ -241,3 +241,19 @@ def test_failure_counts_per_check_and_algorithm():
     # the most often failed first, ties by name
     assert list(t.index) == ["smoother than bare IDM", "min gap >= 1.5 m", "no red violation"]
     assert failure_counts(done[3:], ["hard_brake"], 0.112, ()).empty  # no run fails a check
+
+
+def test_the_results_page_states_the_grid_training_command_from_its_runs():
+    from sicontrol.experiments.results import train_command
+
+    def run(algo, seed, config=None, rewards=None):
+        return {"algo": algo, "seed": seed, "config": config, "rewards": rewards,
+                "scenario": None, "timesteps": None}
+    plain = [run(a, s) for a in ("ddpg", "sac", "td3") for s in range(10)]
+    assert train_command(plain) == ("sictl sweep train --algo ddpg sac td3 --seeds 0-9 "
+                                    "--workers 2 --name <grid>")
+    variants = [run("sac", s, "algos/sac-residual.yaml", "r.yaml") for s in (0, 2, 5)]
+    variants.append(run("td3", 2, "algos/td3-residual.yaml", "r.yaml"))
+    assert train_command(variants) == (
+        "sictl sweep train --algo sac td3 --config algos/sac-residual.yaml --config "
+        "algos/td3-residual.yaml --rewards r.yaml --seeds 0,2,5 --workers 2 --name <grid>")
