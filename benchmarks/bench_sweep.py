@@ -45,7 +45,8 @@ def main() -> None:
                                         decision_interval=config.decision_interval,
                                         max_change=config.max_change,
                                         observation=config.observation,
-                                        action_span=config.action_span)
+                                        action_span=config.action_span,
+                                        residual=config.residual)
         obs, _ = env.reset(options={"case": case})
         done = False
         while not done:

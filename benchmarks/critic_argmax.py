@@ -34,6 +34,7 @@ class CriticArgmax:
         self.name = f"argmax:{run.name}"
         self.observation, self.decision_interval = cfg.observation, cfg.decision_interval
         self.max_change, self.action_span = cfg.max_change, cfg.action_span
+        self.residual = cfg.residual
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         n, k = len(obs), len(ACTIONS)

@@ -46,7 +46,7 @@ def main() -> None:
     short = summary.index[summary["stop_distance"] > args.short][:args.cases]
     env = SignalisedIntersectionEnv(loaded, rewards=cfg.rewards, decision_interval=cfg.decision_interval,
                                     max_change=cfg.max_change, observation=cfg.observation,
-                                    action_span=cfg.action_span)
+                                    action_span=cfg.action_span, residual=cfg.residual)
     for case in short:
         obs, _ = env.reset(options={"case": int(case)})
         stood, done = 0, False

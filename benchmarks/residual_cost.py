@@ -17,7 +17,7 @@ import argparse
 
 import torch
 
-from smoothness_cost import alternate  # noqa: E402 - a sibling script (run from the repo root)
+from smoothness_cost import alternate  # a sibling script: python puts benchmarks/ on sys.path
 from sicontrol.training.config import load_algo_config
 
 

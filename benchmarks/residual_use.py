@@ -49,7 +49,8 @@ def residual_use(run: Path, scenario: str) -> dict[str, float]:
     base = summarize(rollout(cases, make_controller(policy.residual.base)).trajectories, cases)
     return {"delay": float(mine["delay_s"].mean()), "base delay": float(base["delay_s"].mean()),
             "jerk": float(mine["mean_abs_jerk"].mean()),
-            "base jerk": float(base["mean_abs_jerk"].mean()),"mean |r|": float(np.abs(r).mean()), "p95 |r|": float(np.quantile(np.abs(r), 0.95)),
+            "base jerk": float(base["mean_abs_jerk"].mean()),
+            "mean |r|": float(np.abs(r).mean()), "p95 |r|": float(np.quantile(np.abs(r), 0.95)),
             "share |r| > span/2": float((np.abs(r) > span / 2).mean()),
             "mean r following": float(r[f].mean()) if f.any() else float("nan"),
             "mean r free": float(r[~f].mean()) if (~f).any() else float("nan")}
@@ -58,19 +59,21 @@ def residual_use(run: Path, scenario: str) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", type=Path)
-    ap.add_argument("--scenarios", nargs="*", default=["hard_brake", "signal_matrix", "pairs_test"])
+    ap.add_argument("--scenarios", nargs="*",
+                    default=["hard_brake", "signal_matrix", "pairs_test"])
     args = ap.parse_args()
     cols = ["mean |r|", "p95 |r|", "share |r| > span/2", "mean r following", "mean r free",
             "delay", "base delay", "jerk", "base jerk"]
     units = {"share |r| > span/2": "", "delay": " (s)", "base delay": " (s)", "jerk": " (m/s³)",
              "base jerk": " (m/s³)"}
-    print("| run | scenario | " + " | ".join(c + units.get(c, " (m/s²)") for c in cols) + " |")
+    header = " | ".join(c + units.get(c, " (m/s²)") for c in cols)
+    print(f"| run | scenario | {header} |")
     print("|---|---|" + "---|" * len(cols))
     for run in args.runs:
         for scenario in args.scenarios:
             u = residual_use(run, scenario)
-            print(f"| {run.name} | {scenario} | " + " | ".join(f"{u[c]:.3f}" for c in cols) + " |",
-                  flush=True)
+            cells = " | ".join(f"{u[c]:.3f}" for c in cols)
+            print(f"| {run.name} | {scenario} | {cells} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -63,15 +63,17 @@ class Residual(StrictModel):
 def base_controller(spec: str) -> FollowingController:
     """The following law of a residual's `base` spec; a ValueError (a field error) otherwise."""
     if "shield" in spec.partition(":")[2]:
-        raise ValueError(f"{spec!r}: the shield is the scenario's and acts on the sum, not on "
-                         "the base law")
+        raise ValueError("shield: the shield is the scenario's and acts on the sum, not on the "
+                         "base law")
     try:
         controller = make_controller(spec)
     except InputError as exc:
-        raise ValueError(f"{spec!r}: {exc.message}") from None
+        # make_controller names the CLI flag ('--controller idm: T'); keep the parameter
+        where = (exc.field or "").removeprefix("--controller").strip(": ").rpartition(": ")[2]
+        raise ValueError(f"{where + ': ' if where else ''}{exc.message}") from None
     if not isinstance(controller, FollowingController):
-        raise ValueError(f"{spec!r}: expected a car-following law (idm, acc or gipps), which "
-                         "needs no state of its own")
+        raise ValueError("expected a car-following law (idm, acc or gipps) re-evaluated on each "
+                         "step's state")
     return controller
 
 

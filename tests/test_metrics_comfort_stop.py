@@ -112,3 +112,20 @@ follower: {speed: 10, acceleration: 0, position: 0}
     cases = expand_cases(load_scenario("stress/fast_entry"))
     sm = summarize(rollout(cases, make_controller("idm")).trajectories, cases)
     assert sm["max_speed"].max() == pytest.approx(21.0) and sm["over_limit"].max() == 0.0
+
+
+def test_the_mean_delay_figure_counts_the_cases_that_cross():
+    import pandas as pd
+    from sicontrol.experiments.competence import FIGURES, SIGNAL_FIGURES, scenario_metrics
+
+    # three cases crossing 4, 10 and 1 s late and one that never crosses (NaN): the mean of the
+    # three; none crossing is undefined, not 0
+    base = {"collision": False, "red_violation": False, "shield_steps": 0, "steps": 100,
+            "min_gap": 9.0, "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.1,
+            "rms_jerk_10hz": 0.1, "max_speed": 14.0, "over_limit": 0.0, "v_limit": 15.0,
+            "crossed_at": 30.0, "stop_distance": np.nan}
+    sm = pd.DataFrame([base | {"delay_s": d} for d in (4.0, 10.0, 1.0, np.nan)])
+    f = {k.split("/", 1)[1]: v for k, v in scenario_metrics("x", sm, True).items()}
+    assert set(f) == set(FIGURES + SIGNAL_FIGURES) and f["mean_delay_s"] == pytest.approx(5.0)
+    none = scenario_metrics("x", sm.assign(delay_s=np.nan, crossed_at=np.nan), True)
+    assert np.isnan(none["x/mean_delay_s"])

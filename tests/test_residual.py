@@ -59,16 +59,42 @@ def test_the_residual_changes_by_max_change_within_its_span_and_adds_to_idm():
     assert (v, gap) == (11.0, 25.0)
     s_star = 2.0 + max(0.0, v * 1.5 + v * (v - v_l) / (2.0 * np.sqrt(4.0)))
     idm = 2.0 * (1.0 - (v / 15.0) ** 4 - (s_star / gap) ** 2)
-    d = loop.step(np.array([1.0, -1.0, 0.0, 0.4]))
-    assert loop.r == pytest.approx([0.25, -0.25, 0.0, 0.1])
-    assert loop.repeat == 10 and d.stepped.all()
-    loop.reset()
-    tr = sim.step(np.clip(idm + np.array([0.25, -0.25, 0.0, 0.1]), -4.0, 2.0))
-    np.testing.assert_allclose(tr.a_cmd, idm + np.array([0.25, -0.25, 0.0, 0.1]), atol=1e-12)
-    loop.reset()
     seen = []
-    loop.step(np.array([1.0, -1.0, 0.0, 0.4]), on_step=lambda t, _: seen.append(t.a_cmd.copy()))
-    np.testing.assert_allclose(seen[0], tr.a_cmd, atol=1e-12)
+    d = loop.step(np.array([1.0, -1.0, 0.0, 0.4]), on_step=lambda t, _: seen.append(t.a_cmd.copy()))
+    assert loop.r == pytest.approx([0.25, -0.25, 0.0, 0.1])
+    assert loop.repeat == 10 and d.stepped.all() and len(seen) == 10
+    np.testing.assert_allclose(seen[0], idm + np.array([0.25, -0.25, 0.0, 0.1]), atol=1e-12)
+
+
+def test_the_residual_is_added_to_the_base_law_on_every_physics_step_of_the_hold():
+    # IDM re-evaluated on each step's own state (captured before the step), plus the residual
+    # held over the decision; two decisions, the second changing r again
+    from sicontrol.controllers import IDMParams, idm_acceleration
+    cases = expand_cases(load_scenario("hard_brake"))
+    sim = _sim(cases * 3)
+    loop = DecisionLoop(sim, None, 0.4, 0.25, residual=Residual(span=1.0))
+    loop.reset()
+    p = IDMParams()
+    expected, got = [], []
+
+    def base_now():
+        s = sim.state
+        return idm_acceleration(s.fv_v, s.eff_gap, s.eff_v, p)
+
+    for u in (np.array([1.0, -1.0, 0.5]), np.array([1.0, 0.5, -1.0])):
+        r = np.clip(loop.r + u * 0.25, -1.0, 1.0)
+        pending = [base_now()]
+
+        def record(tr, _):
+            expected.append(np.clip(pending[-1] + r, -4.0, 2.0))
+            got.append(tr.a_cmd.copy())
+            pending.append(base_now())
+        loop.step(u, on_step=record)
+    assert len(got) == 20
+    np.testing.assert_allclose(np.array(got), np.array(expected), atol=1e-12)
+    assert loop.r == pytest.approx([0.5, -0.125, -0.125])
+    with pytest.raises(ValueError, match="normalised"):
+        DecisionLoop(sim, None, 0.4, 0.25, normalised=False, residual=Residual())
 
 
 def test_the_residual_is_observed_and_a_reset_slot_starts_from_zero():
@@ -81,6 +107,9 @@ def test_the_residual_is_observed_and_a_reset_slot_starts_from_zero():
     for k in range(1, 5):  # +0.25 per decision up to the span of 0.6
         obs, *_ = venv.step(np.ones((2, 1), dtype=np.float32))
         assert obs[:, -1] == pytest.approx([min(0.25 * k, 0.6) / 0.6] * 2)
+    # a checkpoint pickles the env: the residual goes with it
+    import cloudpickle
+    assert cloudpickle.loads(cloudpickle.dumps(venv)).loop.r.tolist() == [0.6, 0.6]
     venv.loop.reset([0])
     assert venv.loop.r.tolist() == [0.0, 0.6]
     assert venv.loop.observe()[:, -1] == pytest.approx([0.0, 1.0])
@@ -103,7 +132,8 @@ def test_residual_without_change_actions_or_over_the_effective_span_is_refused(k
 
 @pytest.mark.parametrize("base, match", [
     ("glosa", "car-following law"), ("constant", "car-following law"),
-    ("human", "car-following law"), ("idm:shield=off", "shield"), ("idm:T=-1", "T"),
+    ("human", "car-following law"), ("idm:shield=off", "shield: the shield is the scenario's"),
+    ("idm:T=1.2,s0=-1", "s0: Input should be greater than or equal to 0"),
     ("nope", "unknown controller"),
 ])
 def test_a_base_that_is_not_a_stateless_following_law_is_refused(base, match):

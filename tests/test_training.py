@@ -199,7 +199,7 @@ def test_same_seed_same_results(cli, tmp_path):
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: .inf}", "smoothness.temporal"),
     (EXTRA["ddpg"] + "\nsmoothness: {spatial: 1, spatial_sd: 0}", "smoothness.spatial_sd"),
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: 1}\nsb3: {n_steps: 3}", "smoothness.temporal"),
-    (EXTRA["ddpg"] + "\nresidual: {span: 1.0}", "residual"),  # it needs max_change
+    (EXTRA["ddpg"] + "\nresidual: {span: 1.0}", "needs max_change"),
     (EXTRA["ddpg"] + "\nmax_change: 0.25\nresidual: {base: glosa}", "residual.base"),
     (EXTRA["ddpg"] + "\nmax_change: 0.25\nresidual: {base: 'idm:T=-1'}", "residual.base"),
     (EXTRA["ddpg"] + "\nmax_change: 0.25\nresidual: {span: 0}", "residual.span"),

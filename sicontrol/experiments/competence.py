@@ -61,7 +61,9 @@ def summaries(controller, names: Iterable[str]) -> dict[str, pd.DataFrame]:
 # result.json without one of them was measured by older code (`results.load_grid` measures it anew).
 FIGURES = ("cases", "collisions", "red_violations", "shield_pct", "min_gap", "max_decel",
            "max_accel", "mean_abs_jerk", "rms_jerk_10hz", "max_speed", "over_limit_pct")
-SIGNAL_FIGURES = ("crossed_pct", "max_stop_distance")
+# mean_delay_s (s, over the cases that cross) is shown beside IDM's and is no bar: without it a
+# policy smoother than IDM only because it is slower looks as good as one that is not.
+SIGNAL_FIGURES = ("crossed_pct", "max_stop_distance", "mean_delay_s")
 
 
 def scenario_metrics(name: str, sm: pd.DataFrame, has_signal: bool) -> dict[str, float]:
@@ -80,6 +82,8 @@ def scenario_metrics(name: str, sm: pd.DataFrame, has_signal: bool) -> dict[str,
         m["crossed_pct"] = 100.0 * crossed_share(sm["crossed_at"])
         stood = sm["stop_distance"].dropna()
         m["max_stop_distance"] = float(stood.max()) if len(stood) else 0.0
+        crossed = sm["delay_s"].dropna()
+        m["mean_delay_s"] = float(crossed.mean()) if len(crossed) else float("nan")
     return {f"{name}/{k}": v for k, v in m.items()}
 
 

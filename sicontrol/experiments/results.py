@@ -137,8 +137,15 @@ def _scenario_row(who: str, name: str, f: dict, failed: list[str]) -> dict:
             "min gap (m)": f["min_gap"], "mean \\|jerk\\| (m/s³)": f["mean_abs_jerk"],
             "RMS jerk 10 Hz (m/s³)": f["rms_jerk_10hz"],
             "max stop distance (m)": f.get("max_stop_distance", np.nan),
+            "mean delay (s)": f.get("mean_delay_s", np.nan),
             "max speed (m/s)": f["max_speed"], "over limit (%)": f["over_limit_pct"],
             "failed": ", ".join(failed) or "-"}
+
+
+def _delay(f: dict) -> str:
+    """A scenario's mean delay (s), or '–' where no case crossed (or older figures lack it)."""
+    d = f.get("mean_delay_s", np.nan)
+    return "–" if d is None or not np.isfinite(d) else f"{d:.1f}"
 
 
 def _run_row(r: dict, names, bar: float, stress) -> dict:
@@ -154,9 +161,9 @@ def _run_row(r: dict, names, bar: float, stress) -> dict:
         "hard_brake min gap, mean \\|jerk\\|, RMS 10 Hz": (
             f"{hb['min_gap']:.2f} m, {hb['mean_abs_jerk']:.3f}, {hb['rms_jerk_10hz']:.3f}"
             if hb else ""),
-        "signal_matrix reds, crossed %, max stop (m)": (
-            f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}"
-            if sm else ""),
+        "signal_matrix reds, crossed %, max stop (m), mean delay (s)": (
+            f"{sm['red_violations']:.0f}, {sm['crossed_pct']:.0f}, {sm['max_stop_distance']:.1f}, "
+            f"{_delay(sm)}" if sm else ""),
         "max speed, test (m/s)": np.nanmax([figures_of(n, r).get("max_speed", np.nan)
                                             for n in TEST_SCENARIOS]),
         "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
@@ -363,7 +370,10 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. "
         "A shield step is one where the shield lowered the command by more than 0.1 m/s² "
         "(docs/model.md). The bars are "
-        "`sicontrol.experiments.competence`.", "",
+        "`sicontrol.experiments.competence`. No bar judges efficiency: the mean delay per case "
+        "(the time to the stop line beyond `d_0 / v_limit`, over the cases that cross) stands "
+        "beside IDM's below, so that a policy smoother than IDM because it is slower shows as "
+        "one.", "",
         "## IDM with and without the shield", "",
         "`idm` drives under the scenarios' shield (the filter), `idm:shield=off` without it; "
         "every other setting is the same. `human (replayed)`: the recorded (SUMO) followers of the "
