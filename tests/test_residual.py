@@ -107,9 +107,13 @@ def test_the_residual_is_observed_and_a_reset_slot_starts_from_zero():
     for k in range(1, 5):  # +0.25 per decision up to the span of 0.6
         obs, *_ = venv.step(np.ones((2, 1), dtype=np.float32))
         assert obs[:, -1] == pytest.approx([min(0.25 * k, 0.6) / 0.6] * 2)
-    # a checkpoint pickles the env: the residual goes with it
+    # a checkpoint pickles the env: the residual, its bound and its base law go with it
     import cloudpickle
-    assert cloudpickle.loads(cloudpickle.dumps(venv)).loop.r.tolist() == [0.6, 0.6]
+    copy = cloudpickle.loads(cloudpickle.dumps(venv))
+    assert copy.loop.r.tolist() == [0.6, 0.6]
+    u = np.array([[-1.0], [0.3]], dtype=np.float32)
+    np.testing.assert_array_equal(copy.step(u)[0], venv.step(u)[0])
+    assert copy.loop.r.tolist() == venv.loop.r.tolist() == pytest.approx([0.35, 0.6])
     venv.loop.reset([0])
     assert venv.loop.r.tolist() == [0.0, 0.6]
     assert venv.loop.observe()[:, -1] == pytest.approx([0.0, 1.0])

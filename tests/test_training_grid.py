@@ -69,6 +69,8 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     res = json.loads((arm / "result.json").read_text())
     row = next(line for line in beside.splitlines() if line.startswith(f"| {arm.name} |"))
     assert f"{res['signal_matrix/red_violations']:.0f}, {res['signal_matrix/crossed_pct']:.0f}, " in row
+    delay = res["signal_matrix/mean_delay_s"]  # the cell ends with it, or '–' where none crossed
+    assert f"{delay:.1f} |" in row if np.isfinite(delay) else ", – |" in row
     for part in ("sictl sweep results", "at commit", "machine (this page)", "training wall time",
                  "What keeps runs from competence",
                  "IDM with and without the shield", "idm:shield=off", "ddpg-small", "IQM [95 % CI]",

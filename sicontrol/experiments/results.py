@@ -371,9 +371,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "A shield step is one where the shield lowered the command by more than 0.1 m/s² "
         "(docs/model.md). The bars are "
         "`sicontrol.experiments.competence`. No bar judges efficiency: the mean delay per case "
-        "(the time to the stop line beyond `d_0 / v_limit`, over the cases that cross) stands "
-        "beside IDM's below, so that a policy smoother than IDM because it is slower shows as "
-        "one.", "",
+        "(the time to the stop line beyond `d_0 / v_limit`, over the cases that cross: read it "
+        "with crossed %, since a slower policy drops its slowest cases) stands beside IDM's below, "
+        "so that a policy smoother than IDM because it is slower shows as one.", "",
         "## IDM with and without the shield", "",
         "`idm` drives under the scenarios' shield (the filter), `idm:shield=off` without it; "
         "every other setting is the same. `human (replayed)`: the recorded (SUMO) followers of the "
