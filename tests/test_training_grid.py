@@ -115,7 +115,11 @@ def test_grid_killed_midway_and_rerun_completes(tmp_path):
         progress = pd.read_csv(grid / run / "progress.csv")
         assert progress["episode"].tolist() == list(range(1, len(progress) + 1))
     agg = pd.read_csv(grid / "aggregate.csv")
-    assert set(agg[agg["algo"] == "ddpg"]["seeds"]) == {3}
+    ddpg = agg[agg["algo"] == "ddpg"]
+    # a mean delay is undefined for a seed whose policy crosses no case of the scenario (these
+    # 600-decision policies often do not): aggregated over the seeds that have it
+    delay = ddpg["metric"].str.endswith("/mean_delay_s")
+    assert set(ddpg[~delay]["seeds"]) == {3} and set(ddpg[delay]["seeds"]) <= {1, 2, 3}
     assert {"idm", "idm-bare", "human"} <= set(agg["algo"])  # the references beside the runs
     assert (grid / "report.md").exists() and (grid / "report_figures" / "profiles.png").exists()
 
