@@ -10,9 +10,9 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-from pydantic import Field, PositiveFloat, ValidationError
+from pydantic import Field, ValidationError
 
-from sicontrol.inputs import InputError, StrictModel
+from sicontrol.inputs import MAX_ACCEL, InputError, StrictModel
 from sicontrol.signal import AMBER, GREEN
 from sicontrol.simulator import Simulator, Snapshot
 
@@ -35,12 +35,16 @@ class Controller(Protocol):
 class IDMParams(StrictModel):
     """Intelligent Driver Model (Treiber et al. 2000)."""
 
-    v0: PositiveFloat = Field(15.0, description="desired speed (m/s)")
-    T: float = Field(1.5, ge=0, description="safe time headway (s)")
-    s0: float = Field(2.0, ge=0, description="standstill gap (m)")
-    a_max: PositiveFloat = Field(2.0, description="maximum acceleration (m/s^2)")
-    b: PositiveFloat = Field(2.0, description="comfortable deceleration (m/s^2)")
-    delta: PositiveFloat = Field(4.0, description="free-road exponent")
+    # Bounds as GLOSA's IDM parameters: physical ranges, so that `idm:s0=1e12` (a typo, or a
+    # residual base) is refused rather than simulated.
+    v0: float = Field(15.0, gt=0, le=70, allow_inf_nan=False, description="desired speed (m/s)")
+    T: float = Field(1.5, ge=0, le=5, allow_inf_nan=False, description="safe time headway (s)")
+    s0: float = Field(2.0, ge=0, le=50, allow_inf_nan=False, description="standstill gap (m)")
+    a_max: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
+                         description="maximum acceleration (m/s^2)")
+    b: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
+                     description="comfortable deceleration (m/s^2)")
+    delta: float = Field(4.0, gt=0, le=10, allow_inf_nan=False, description="free-road exponent")
 
 
 def idm_acceleration(v: np.ndarray, gap: np.ndarray, v_leader: np.ndarray, p: IDMParams
@@ -72,7 +76,8 @@ class FollowingController:
 
 
 class ConstantParams(StrictModel):
-    accel: float = Field(0.0, description="the acceleration proposed at every step (m/s^2)")
+    accel: float = Field(0.0, ge=-MAX_ACCEL, le=MAX_ACCEL, allow_inf_nan=False,
+                         description="the acceleration proposed at every step (m/s^2)")
 
 
 class ConstantController:

@@ -50,6 +50,9 @@ def test_missing_file_and_bad_controller_exit_2(cli, tmp_path):
     assert r.returncode == 2 and "no such scenario" in r.stderr and "Traceback" not in r.stderr
     r = cli("eval", "--scenario", "hard_brake", "--controller", "idm:T=abc", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "T" in r.stderr and "Traceback" not in r.stderr
+    for spec, field in (("idm:s0=1e12", "s0"), ("constant:accel=1e9", "accel")):  # absurd
+        r = cli("eval", "--scenario", "hard_brake", "--controller", spec, "--out", str(tmp_path / "o"))
+        assert r.returncode == 2 and f": {field}: Input should be less than" in r.stderr, r.stderr
     r = cli("eval", "--scenario", "hard_brake", "--controller", "pid", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "unknown controller" in r.stderr
 

@@ -138,6 +138,8 @@ def test_residual_without_change_actions_or_over_the_effective_span_is_refused(k
     ("glosa", "car-following law"), ("constant", "car-following law"),
     ("human", "car-following law"), ("idm:shield=off", "shield: the shield is the scenario's"),
     ("idm:T=1.2,s0=-1", "s0: Input should be greater than or equal to 0"),
+    ("idm:s0=1e12", "s0: Input should be less than or equal to 50"),
+    ("idm:v0=80", "v0: Input should be less than or equal to 70"),
     ("nope", "unknown controller"),
 ])
 def test_a_base_that_is_not_a_stateless_following_law_is_refused(base, match):

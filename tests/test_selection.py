@@ -244,3 +244,75 @@ def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
         b"timesteps,score,failed_checks,uncrossed,hard_brake_jerk,best,failed\n"
         b"2500,-2.2,2,,0.3,1,-\n"
         b"5000,-1.0,1,0.0,0.2,1,-\n")
+
+
+def test_the_pace_check_by_hand():
+    """`selection.pace`: the validation matrix's mean delay at most 10 % above bare IDM's (here a
+    bar of 10 s: 11.0 s passes, 11.1 s fails, no crossing fails); it counts in F and among the
+    checks U weighs; without pace bars there is no such check."""
+    from sicontrol.experiments.competence import PACE_CHECK, checks
+
+    name = "validation/signal_matrix_validation"
+    sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "min_gap": 500.0,
+          "max_decel": 1.0, "max_accel": 1.0, "mean_abs_jerk": 0.05, "rms_jerk_10hz": 0.1,
+          "max_stop_distance": 2.0, "max_speed": 15.0, "over_limit_pct": 0.0, "crossed_pct": 100.0}
+
+    def v(delay, pace=None, crossed=100.0):
+        m = {f"{name}/{k}": x for k, x in (sm | {"mean_delay_s": delay, "crossed_pct": crossed}).items()}
+        return validation_score(m, [name], {}, pace)
+    assert v(11.0, {name: 10.0}).failed == 0
+    slow = v(11.1, {name: 10.0})
+    assert slow.failed == 1 and slow.failures == (f"{name}: {PACE_CHECK}",)
+    assert v(float("nan"), {name: 10.0}, crossed=0.0).failed == 2  # none crosses: nor the pace
+    assert v(11.1).failed == 0  # no pace bars: no pace check
+    assert v(11.0, {name: 10.0}, crossed=50.0).uncrossed == pytest.approx(0.5 * 7)  # 7 checks
+    f = {k: x for k, x in (sm | {"mean_delay_s": 30.0}).items()}
+    assert PACE_CHECK not in checks("hard_brake", f | {"crossed_pct": 100.0}, None, pace_bar=1.0)
+    assert not checks("stress/x", f, None, stress=True, pace_bar=20.0)[PACE_CHECK]  # 30 > 22
+
+
+def test_pace_bars_are_bare_idm_delays_where_every_case_must_cross():
+    from sicontrol.experiments.competence import pace_bars
+
+    bare = {"signal_matrix/crossed_pct": 100.0, "signal_matrix/mean_delay_s": 9.5,
+            "pairs_test/crossed_pct": 80.0, "pairs_test/mean_delay_s": 7.0,
+            "stress/long/crossed_pct": 100.0, "stress/long/mean_delay_s": 26.0,
+            "validation/signal_matrix_validation/crossed_pct": 100.0,
+            "validation/signal_matrix_validation/mean_delay_s": 10.0,
+            "hard_brake/mean_abs_jerk": 0.1}
+    names = ["signal_matrix", "pairs_test", "hard_brake", "stress/long",
+             "validation/signal_matrix_validation"]
+    assert pace_bars(names, ["stress/long"], bare_idm=bare) == {
+        "signal_matrix": 9.5, "stress/long": 26.0, "validation/signal_matrix_validation": 10.0}
+    # measured: bare IDM's delays, the mean of its per-case delay on the scenario
+    from sicontrol.experiments.competence import _idm, summaries
+
+    sm = summaries(_idm(bare=True), ["signal_matrix"])["signal_matrix"]
+    assert pace_bars(["signal_matrix", "hard_brake"]) == {
+        "signal_matrix": pytest.approx(float(np.nanmean(sm["delay_s"])))}
+
+
+def test_a_run_with_pace_selection_logs_the_pace_check(cli, tmp_path):
+    """`selection: {pace: true}` measures bare IDM's delay on the validation matrix once and holds
+    each evaluated policy to it: a row fails the pace check exactly when the policy's mean delay
+    there (re-measured) is more than 10 % above it."""
+    from sicontrol.experiments.competence import PACE_CHECK, _idm, measure
+    from sicontrol.training.policy import TrainedPolicy
+    from sicontrol.training.run import load_run_config
+    from sicontrol.training.selection import ModelSelection
+
+    name = "validation/signal_matrix_validation"
+    cfg = tmp_path / "pace.yaml"
+    cfg.write_text(SMALL.format(algo="ddpg", steps=200, extra=EXTRA["ddpg"])
+                   + f"selection: {{every: 100, pace: true, keep_all: true, scenarios: [{name}]}}\n")
+    assert train(cli, tmp_path, cfg, "run").returncode == 0
+    run, config = tmp_path / "runs" / "run", load_run_config(tmp_path / "runs" / "run")
+    log = pd.read_csv(run / "validation.csv")
+    bar = measure(_idm(bare=True), [name])[f"{name}/mean_delay_s"]
+    for row in log.itertuples():
+        policy = TrainedPolicy(run, config, model_path=run / "candidates" / f"{row.timesteps}.zip")
+        delay = measure(policy, [name])[f"{name}/mean_delay_s"]
+        assert (PACE_CHECK in str(row.failed)) == (not delay <= 1.1 * bar)
+    sel = ModelSelection(run, config)
+    assert sel._measure(run / "best" / "model.zip").failed in set(log["failed_checks"])
+    assert sel.pace_bars == {name: pytest.approx(bar)}

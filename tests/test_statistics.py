@@ -61,7 +61,7 @@ def test_performance_profile_by_hand():
     assert cis["a"].shape == (2, 4)
 
 
-def _row(algo, jerk, reds=0, variant="default"):
+def _row(algo, jerk, reds=0, variant="default", delay=10.0):
     return {"algo": algo, "variant": variant, "seed": 0, "status": "finished",
             "hard_brake/collisions": 0, "hard_brake/red_violations": 0, "hard_brake/shield_pct": 0.0,
             "hard_brake/min_gap": 3.0, "hard_brake/max_decel": 3.0, "hard_brake/max_accel": 1.0,
@@ -72,12 +72,13 @@ def _row(algo, jerk, reds=0, variant="default"):
             "signal_matrix/mean_abs_jerk": 0.2, "signal_matrix/rms_jerk_10hz": 1.0,
             "signal_matrix/crossed_pct": 100.0, "signal_matrix/max_stop_distance": 2.0,
             "hard_brake/max_speed": 12.0, "hard_brake/over_limit_pct": 0.0,
-            "signal_matrix/max_speed": 15.0, "signal_matrix/over_limit_pct": 0.0}
+            "signal_matrix/max_speed": 15.0, "signal_matrix/over_limit_pct": 0.0,
+            "signal_matrix/mean_delay_s": delay}
 
 
 def test_score_matrices_by_hand():
     refs = [_row("idm-bare", 0.1, variant="reference"), _row("idm", 0.11, variant="reference")]
-    runs = [_row("sac", 0.2), _row("sac", 0.01, reds=2)]
+    runs = [_row("sac", 0.2, delay=12.5), _row("sac", 0.01, reds=2, delay=float("nan"))]
     sc = score_matrices(runs, refs, ["hard_brake", "signal_matrix"], None)
     # hard_brake: 6 checks without the comfort one, all pass; signal_matrix: 6 checks (no
     # collision, no red, shield, speed limit, stands <= 5 m, every case crosses): the second run
@@ -87,3 +88,13 @@ def test_score_matrices_by_hand():
     assert sc["smoothness"]["sac"][:, 0].tolist() == pytest.approx([0.5, SMOOTHNESS_CAP])
     assert sc["smoothness"]["sac"][:, 1].tolist() == pytest.approx([1.0, 1.0])
     assert sc["smoothness"]["idm"][0].tolist() == pytest.approx([0.1 / 0.11, 1.0])
+    # pace: bare IDM's delay (10 s) over the run's, on signal_matrix only (every case must cross);
+    # no case crossed: 0; capped at 2
+    assert sc["pace"]["sac"].tolist() == [[pytest.approx(0.8)], [0.0]]
+    assert sc["pace"]["idm-bare"].tolist() == [[1.0]]
+    tuned = score_matrices(runs, refs + [_row("idm-tuned", 0.05, variant="reference", delay=11.0)],
+                           ["hard_brake", "signal_matrix"], None)
+    assert tuned["smoothness"]["idm-tuned"][0].tolist() == pytest.approx([2.0, 1.0])
+    assert tuned["pace"]["idm-tuned"].tolist() == [[pytest.approx(10 / 11)]]
+    fast = score_matrices([_row("td3", 0.1, delay=1.0)], refs, ["hard_brake", "signal_matrix"], None)
+    assert fast["pace"]["td3"].tolist() == [[2.0]]

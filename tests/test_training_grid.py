@@ -79,7 +79,11 @@ def test_local_grid_with_a_failing_run(tmp_path, monkeypatch):
     assert (tmp_path / "docs" / "results_figures" / "profiles.png").exists()
     from sicontrol.runs import cpu_model
     assert f"- trained on: {cpu_model()}. Training is deterministic" in text  # from the runs
-    assert "| ddpg-small | 2 | 0 | 0 |" in text  # 2 runs of 150 decisions: neither competent
+    assert "| ddpg-small | 2 | 0 | 0 | 0 |" in text  # 2 runs of 150 decisions: neither competent
+    assert "slower than IDM on" in text and "The **pace check**" in text
+    from sicontrol.experiments.competence import TUNED_IDM
+    # the tuned IDM: a reference row held to every bar, and a row among the runs
+    assert f"| {TUNED_IDM} | hard_brake |" in text and "| idm-tuned (reference) | 0 |" in text
     r = subprocess.run([sys.executable, "-m", "sicontrol.cli", "sweep", "results",
                         str(tmp_path / "nothing"), "--out", str(page)], capture_output=True,
                        text=True, timeout=120)
@@ -263,3 +267,24 @@ def test_the_results_page_states_the_grid_training_command_from_its_runs():
     assert train_command(variants) == (
         "sictl sweep train --algo sac td3 --config algos/sac-residual.yaml --config "
         "algos/td3-residual.yaml --rewards r.yaml --seeds 0,2,5 --workers 2 --name <grid>")
+
+
+def test_the_results_page_judges_the_pace_apart_from_competence():
+    """A run 12 % slower than bare IDM on signal_matrix (bar 10 s: 11.2 s) and as fast on a stress
+    scenario is "slower than IDM on signal_matrix"; pairs_test's delay (not every case must
+    cross) is no pace check however slow; a run without the delay figure cannot show its pace and
+    counts as slower (`load_grid` measures such older runs anew)."""
+    from sicontrol.experiments.results import slower
+
+    pace = {"signal_matrix": 10.0, "stress/long": 20.0}
+    sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "crossed_pct": 100.0,
+          "over_limit_pct": 0.0, "max_stop_distance": 2.0}
+    run = {**{f"signal_matrix/{k}": v for k, v in (sm | {"mean_delay_s": 11.2}).items()},
+           **{f"stress/long/{k}": v for k, v in (sm | {"mean_delay_s": 21.9}).items()},
+           **{f"pairs_test/{k}": v for k, v in (sm | {"mean_delay_s": 99.0}).items()}}
+    names = ["signal_matrix", "pairs_test", "stress/long"]
+    assert slower(run, names, pace, ["stress/long"]) == ["signal_matrix"]
+    run["stress/long/mean_delay_s"] = 22.1
+    assert slower(run, names, pace, ["stress/long"]) == ["signal_matrix", "stress/long"]
+    assert slower({k: v for k, v in run.items() if "delay" not in k}, names, pace,
+                  ["stress/long"]) == ["signal_matrix", "stress/long"]

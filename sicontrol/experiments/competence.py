@@ -10,6 +10,11 @@ evaluated):
 - hard_brake: min gap >= 1.5 m, accelerations within [a_min, a_max] = [-4, 2] m/s^2, and a lower
   mean |jerk| than IDM *without* the shield (the comfort bar: "smoother than IDM");
 - signal_matrix and every signal scenario of scenarios/stress: every case crosses the stop line.
+
+One more bar is judged beside these, and reported as its own verdict ("competent at IDM's pace"),
+not folded into "competent": the issue that set the bars has none on efficiency, and a policy
+smoother than IDM only because it drives more slowly passes them (docs/results.md):
+- where every case must cross: a mean delay at most `PACE` % above bare IDM's on that scenario.
 """
 
 from __future__ import annotations
@@ -32,7 +37,13 @@ STOP_SHORT = 5.0  # m: the farthest a FV may stand before the line at red with n
 ACCEL_LIMITS = (-4.0, 2.0)  # m/s^2
 OVER_LIMIT = 10.0  # % of vehicle.v_limit: the most a FV may drive above it (an enforcement tolerance)
 IDM_BASELINES = ("idm", "idm:shield=off")  # with the shield (the scenarios') and without
+# IDM tuned as an agent is selected: on the validation scenarios, by model selection's score with
+# the pace check, over a grid of T, a_max and b (benchmarks/tune_idm.py; docs/results.md). A
+# trained agent is compared with it too: textbook IDM alone is a baseline nobody tuned.
+TUNED_IDM = "idm:T=2,a_max=1.5,b=3"
 CROSSES = "every case crosses"  # the check's name (model selection's U reads it)
+PACE = 10.0  # %: the most a policy's mean delay may exceed bare IDM's where every case must cross
+PACE_CHECK = f"at IDM's pace (delay <= IDM's + {PACE:g} %)"
 # Scenarios held to the bars of a test scenario they vary (model selection's validation set).
 BARS_OF = {"validation/hard_brake_validation": "hard_brake",
            "validation/signal_matrix_validation": "signal_matrix",
@@ -94,10 +105,17 @@ def figures_of(name: str, metrics: dict[str, float]) -> dict[str, float]:
             if k.startswith(prefix) and "/" not in k[len(prefix):]}
 
 
-def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bool = False
-           ) -> dict[str, bool]:
+def must_cross(name: str, has_signal: bool, stress: bool) -> bool:
+    """Whether every case of the scenario must cross the line (signal_matrix and its validation
+    variant, and every stress scenario with a signal)."""
+    return has_signal and (BARS_OF.get(name, name) == "signal_matrix" or stress)
+
+
+def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bool = False,
+           pace_bar: float | None = None) -> dict[str, bool]:
     """Each bar of the scenario (docs/results.md), True where it passes, from its figures `f`
-    (`figures_of`; a scenario with a signal has `crossed_pct`)."""
+    (`figures_of`; a scenario with a signal has `crossed_pct`). With `pace_bar` (bare IDM's mean
+    delay there, s) a scenario whose every case must cross has the pace check too."""
     has_signal = "crossed_pct" in f
     name = BARS_OF.get(name, name)
     limit = SHIELD_SHARE_STRESS if stress else SHIELD_SHARE
@@ -112,8 +130,10 @@ def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bo
         out["accelerations within limits"] = f["max_decel"] <= -lo + 1e-9 and f["max_accel"] <= hi + 1e-9
         if comfort_bar is not None:
             out["smoother than bare IDM"] = f["mean_abs_jerk"] < comfort_bar
-    if has_signal and (name == "signal_matrix" or stress):
+    if must_cross(name, has_signal, stress):
         out[CROSSES] = f["crossed_pct"] == 100.0
+        if pace_bar is not None:  # NaN (no case crossed) fails
+            out[PACE_CHECK] = bool(f.get("mean_delay_s", np.nan) <= pace_bar * (1 + PACE / 100))
     return {k: bool(v) for k, v in out.items()}
 
 
@@ -123,6 +143,22 @@ def comfort_bar() -> float:
     return float(sm["mean_abs_jerk"].mean())
 
 
+def pace_bars(names: Iterable[str], stress: Iterable[str] = (),
+              bare_idm: dict[str, float] | None = None) -> dict[str, float]:
+    """Bare IDM's mean delay (s) on each of `names` whose every case must cross: the pace bars,
+    from `bare_idm` (its `measure` figures) where given, else measured now."""
+    names, stress, metrics = list(names), set(stress), bare_idm
+    if metrics is None:
+        metrics = measure(_idm(bare=True), [n for n in names if n in stress
+                                            or BARS_OF.get(n, n) == "signal_matrix"])
+    out = {}
+    for name in names:
+        f = figures_of(name, metrics)
+        if "mean_delay_s" in f and must_cross(name, "crossed_pct" in f, name in stress):
+            out[name] = f["mean_delay_s"]
+    return out
+
+
 def _idm(bare: bool):
     from sicontrol.controllers import make_controller
 
@@ -130,16 +166,18 @@ def _idm(bare: bool):
 
 
 def judge(metrics: dict[str, float], names: Iterable[str], bar: float | None,
-          stress: Iterable[str] = ()) -> pd.DataFrame:
+          stress: Iterable[str] = (), pace: dict[str, float] | None = None) -> pd.DataFrame:
     """A row per scenario: its figures, the checks that failed, and whether all passed, from
-    `scenario_metrics` figures (of several scenarios, or a grid run's result.json)."""
+    `scenario_metrics` figures (of several scenarios, or a grid run's result.json); with `pace`
+    (`pace_bars`) the pace checks too."""
     stress = set(stress)
+    pace = pace or {}
     rows = []
     for name in names:
         f = figures_of(name, metrics)
         if not f:
             continue
-        c = checks(name, f, bar, stress=name in stress)
+        c = checks(name, f, bar, stress=name in stress, pace_bar=pace.get(name))
         failed = [k for k, ok in c.items() if not ok]
         rows.append({"scenario": name, **f, "checks": len(c), "failed": ", ".join(failed),
                      "passed": not failed})

@@ -22,9 +22,10 @@ import pandas as pd
 import yaml
 
 from sicontrol.experiments.competence import (COMFORT_SCENARIO, FIGURES, IDM_BASELINES, MIN_GAP,
-                                              OVER_LIMIT, SHIELD_SHARE, SHIELD_SHARE_STRESS, STOP_SHORT,
-                                              SIGNAL_FIGURES, TEST_SCENARIOS, checks, figures_of,
-                                              stress_scenarios)
+                                              OVER_LIMIT, PACE, PACE_CHECK, SHIELD_SHARE,
+                                              SHIELD_SHARE_STRESS, STOP_SHORT, SIGNAL_FIGURES,
+                                              TEST_SCENARIOS, TUNED_IDM, checks, figures_of,
+                                              pace_bars, stress_scenarios)
 from sicontrol.inputs import InputError
 from sicontrol.runs import cpu_model, git_commit, write_csv, write_text
 
@@ -148,8 +149,21 @@ def _delay(f: dict) -> str:
     return "–" if d is None or not np.isfinite(d) else f"{d:.1f}"
 
 
-def _run_row(r: dict, names, bar: float, stress) -> dict:
-    """A run's row of the competence table: its key figures and the checks it failed."""
+def slower(r: dict, names, pace: dict[str, float], stress) -> list[str]:
+    """The scenarios on which a run (or reference row) fails the pace check (`pace`: bare IDM's
+    mean delay per scenario, `competence.pace_bars`)."""
+    out = []
+    for name in names:
+        f = figures_of(name, r)
+        if f and name in pace and not checks(name, f, None, stress=name in stress,
+                                             pace_bar=pace[name]).get(PACE_CHECK, True):
+            out.append(name)
+    return out
+
+
+def _run_row(r: dict, names, bar: float, stress, pace: dict[str, float]) -> dict:
+    """A run's row of the competence table: its key figures, the checks it failed and the
+    scenarios where it is slower than IDM (the pace check, judged apart from competence)."""
     v = verdicts(r, names, bar, stress)
     test_failed = [f"{n}: {c}" for n in TEST_SCENARIOS for c in v.get(n, [])]
     stress_failed = [f"{n.split('/', 1)[1]}: {c}" for n in stress for c in v.get(n, [])]
@@ -168,7 +182,9 @@ def _run_row(r: dict, names, bar: float, stress) -> dict:
                                             for n in TEST_SCENARIOS]),
         "competent (test)": not test_failed and all(n in v for n in TEST_SCENARIOS),
         "competent (stress)": not stress_failed and all(n in v for n in stress),
-        "failed checks": "; ".join(test_failed + stress_failed) or "-"}
+        "failed checks": "; ".join(test_failed + stress_failed) or "-",
+        "slower than IDM on": ", ".join(s.split("/", 1)[-1] for s in slower(r, names, pace, stress))
+                              or "-"}
 
 
 def run_record(run: Path) -> dict:
@@ -205,7 +221,8 @@ def _provenance(run: Path) -> dict:
     return r
 
 
-def _arms_section(arms, names, bar: float, stress, figures_dir: Path, rel: str) -> list[str]:
+def _arms_section(arms, names, bar: float, stress, pace: dict[str, float], figures_dir: Path,
+                  rel: str) -> list[str]:
     """Markdown lines for runs shown beside the grid: their competence rows (evaluated at this
     commit) and learning curves (their training_curve.png, copied beside the page)."""
     if not arms:
@@ -213,7 +230,7 @@ def _arms_section(arms, names, bar: float, stress, figures_dir: Path, rel: str) 
     records = [run_record(Path(a)) for a in arms]
     rows = []
     for r in records:
-        row = _run_row(r, names, bar, stress)
+        row = _run_row(r, names, bar, stress, pace)
         del row["algorithm"]  # the run's name says it
         rows.append({"run": r["variant"], "episodes": r.get("episodes"),
                      "trained at commit": str(r.get("commit"))[:10], **row})
@@ -274,29 +291,46 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
     names = TEST_SCENARIOS + stress
     bare = next(r for r in references if r["algo"] == "idm-bare")
     bar = figures_of(COMFORT_SCENARIO, bare)["mean_abs_jerk"]
+    pace = pace_bars(names, stress, bare_idm=bare)
     figures_dir = out.parent / f"{out.stem}_figures"
     figures_dir.mkdir(parents=True, exist_ok=True)
 
     ref_rows = []
+    tuned = [r for r in references if r["algo"] == "idm-tuned"]
     for r in references:
-        who = {"idm-bare": IDM_BASELINES[1], "idm": IDM_BASELINES[0]}.get(r["algo"],
-                                                                         "human (replayed)")
-        # a reference is not held to its own jerk: no comfort bar for IDM and the human
-        for name, failed in verdicts(r, names, None, stress).items():
+        who = {"idm-bare": IDM_BASELINES[1], "idm": IDM_BASELINES[0],
+               "idm-tuned": TUNED_IDM}.get(r["algo"], "human (replayed)")
+        # a reference is not held to its own jerk: no comfort bar for IDM and the human; the
+        # tuned IDM is a contender, held to every bar (pace included) as a run is
+        if r["algo"] == "idm-tuned":
+            slowed = slower(r, names, pace, stress)
+            failed_of = {n: fs + [PACE_CHECK] * (n in slowed)
+                         for n, fs in verdicts(r, names, bar, stress).items()}
+        else:
+            failed_of = verdicts(r, names, None, stress)
+        for name, failed in failed_of.items():
             ref_rows.append(_scenario_row(who, name, figures_of(name, r), failed))
     ref_table = pd.DataFrame(ref_rows).sort_values(["scenario", "controller"], kind="stable")
 
-    run_rows = [_run_row(r, names, bar, stress) for r in done]
+    run_rows = [_run_row(r, names, bar, stress, pace) for r in done]
+    # the tuned IDM beside the runs, so that the counts below show what a tuned classical
+    # controller achieves on the same bars
+    run_rows += [{**_run_row(r, names, bar, stress, pace), "algorithm": "idm-tuned (reference)",
+                  "train wall (s)": np.nan, "decisions": np.nan} for r in tuned if done]
     runs_table = pd.DataFrame(run_rows)
     rel = os.path.relpath(figures_dir, out.parent)
-    arm_md = _arms_section(arms, names, bar, stress, figures_dir, rel)
+    arm_md = _arms_section(arms, names, bar, stress, pace, figures_dir, rel)
     if not runs_table.empty:
+        both = runs_table["competent (test)"] & runs_table["competent (stress)"]
+        runs_table["_both"] = both
+        runs_table["_paced"] = both & (runs_table["slower than IDM on"] == "-")
         counts = runs_table.groupby("algorithm", sort=False).agg(
             runs=("seed", "size"), competent_test=("competent (test)", "sum"),
-            competent_both=("competent (stress)", lambda s: int(
-                (s & runs_table.loc[s.index, "competent (test)"]).sum())),
+            competent_both=("_both", "sum"), paced=("_paced", "sum"),
             median_wall=("train wall (s)", "median"), max_wall=("train wall (s)", "max"))
+        runs_table = runs_table.drop(columns=["_both", "_paced"])
         counts.columns = ["runs", "competent on the test scenarios", "competent on test and stress",
+                          "competent on test and stress, at IDM's pace",
                           "median train wall (s)", "max train wall (s)"]
         counts = counts.reset_index()
     else:
@@ -370,13 +404,22 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. "
         "A shield step is one where the shield lowered the command by more than 0.1 m/s² "
         "(docs/model.md). The bars are "
-        "`sicontrol.experiments.competence`. No bar judges efficiency: the mean delay per case "
-        "(the time to the stop line beyond `d_0 / v_limit`, over the cases that cross: read it "
-        "with crossed %, since a slower policy drops its slowest cases) stands beside IDM's below, "
-        "so that a policy smoother than IDM because it is slower shows as one.", "",
-        "## IDM with and without the shield", "",
+        "`sicontrol.experiments.competence`. None of them judges efficiency, so a policy "
+        "smoother than IDM only because it drives more slowly passes them. The **pace check** is "
+        "judged beside them, as its own verdict (the column \"slower than IDM on\" and the "
+        "count \"at IDM's pace\" below): on each scenario whose every case must cross (signal_matrix, and the "
+        f"stress scenarios with a signal) the mean delay per case (the time to the stop line "
+        f"beyond `d_0 / v_limit`) is at most {PACE:g} % above bare IDM's. On the other scenarios "
+        "the mean delay (over the cases that cross: read it with crossed %, since a slower policy "
+        "drops its slowest cases) stands beside IDM's below, as a figure.", "",
+        "## IDM with and without the shield, and tuned", "",
         "`idm` drives under the scenarios' shield (the filter), `idm:shield=off` without it; "
-        "every other setting is the same. `human (replayed)`: the recorded (SUMO) followers of the "
+        f"every other setting is the same. `{TUNED_IDM}`: IDM tuned as a trained agent is "
+        "selected, on the validation scenarios by model selection's score with the pace check "
+        "(`competence.TUNED_IDM`, chosen by `benchmarks/tune_idm.py`), under the shield; it is "
+        "held to every bar, comfort and pace included, and stands as `idm-tuned (reference)` "
+        "among the runs below: an agent that does not beat it has not beaten classical control, "
+        "only its textbook parameters. `human (replayed)`: the recorded (SUMO) followers of the "
         "test pairs, replayed (limits and shield do not apply; their jerk carries the position "
         "noise of the recording).", "",
         _md(ref_table), "",
@@ -392,7 +435,9 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "## Statistics over seeds (rliable)", "",
         "Scores per run and scenario (test and stress): `compliance` = the share of the scenario's "
         "checks that pass (the comfort check aside); `smoothness` = bare IDM's mean \\|jerk\\| over "
-        "the run's (1 = as smooth as IDM without the shield, capped at 5). IQM and mean over all "
+        "the run's (1 = as smooth as IDM without the shield, capped at 5); `pace` = bare IDM's "
+        "mean delay over the run's, on the scenarios whose every case must cross (1 = as fast as "
+        "IDM, 0 where no case crosses, capped at 2): read smoothness with it. IQM and mean over all "
         "(run, scenario) scores with stratified bootstrap 95 % CIs; IDM is deterministic "
         "(one run).", "",
         stats_md, "",

@@ -12,11 +12,14 @@ every task's runs are resampled with replacement, independently per task (and, f
 of improvement, X's and Y's runs independently of each other); the interval is the 2.5 and 97.5
 percentiles of the replicates (rliable's default `percentile` method). Seeded: reproducible.
 
-Two scores per (run, scenario), both from the grid's result.json figures (docs/results.md):
+Three scores per (run, scenario), from the grid's result.json figures (docs/results.md):
 - `compliance`: the share of the scenario's competence checks that pass (0-1; every bar of
   `experiments.competence` but the comfort one);
 - `smoothness`: bare IDM's mean |jerk| on the scenario over the run's (1 = as smooth as IDM
-  without the shield; capped at SMOOTHNESS_CAP so that a policy that hardly moves cannot dominate).
+  without the shield; capped at SMOOTHNESS_CAP so that a policy that hardly moves cannot dominate);
+- `pace`: bare IDM's mean delay over the run's, on the scenarios whose every case must cross
+  (1 = as fast as IDM; 0 where no case crosses; capped at PACE_CAP): smoothness bought with time
+  shows here.
 """
 
 from __future__ import annotations
@@ -31,7 +34,9 @@ from scipy.stats import trim_mean
 
 REPS = 2000  # bootstrap replicates (rliable's README uses 2,000 for profiles)
 SMOOTHNESS_CAP = 5.0
+PACE_CAP = 2.0
 CONFIDENCE = 0.95
+IDM_REFERENCES = ("idm", "idm-bare", "idm-tuned")  # reference rows scored beside the runs
 
 
 def stratified_resamples(scores: np.ndarray, reps: int, rng: np.random.Generator) -> np.ndarray:
@@ -131,25 +136,31 @@ def probability_of_improvement(scores: dict[str, np.ndarray], pairs: Iterable[tu
 def score_matrices(results: list[dict], references: list[dict], scenarios: Iterable[str],
                    comfort_bar: float | None, stress: Iterable[str] = ()
                    ) -> dict[str, dict[str, np.ndarray]]:
-    """{'compliance': {algo: (runs x scenarios)}, 'smoothness': {...}} from finished grid results
-    and the reference rows (`training_grid.reference_rows`: 'idm', 'idm-bare')."""
-    from sicontrol.experiments.competence import checks, figures_of
+    """{'compliance': {algo: (runs x scenarios)}, 'smoothness': {...}, 'pace': {algo: (runs x the
+    scenarios whose every case must cross)}} from finished grid results and the reference rows
+    (`training_grid.reference_rows`: 'idm', 'idm-bare', 'idm-tuned')."""
+    from sicontrol.experiments.competence import checks, figures_of, pace_bars
 
     scenarios = list(scenarios)
     stress = set(stress)
     bare = next(r for r in references if r["algo"] == "idm-bare")
     rows: dict[str, list[dict]] = {}
-    for r in results + [r for r in references if r["algo"] in ("idm", "idm-bare")]:
+    for r in results + [r for r in references if r["algo"] in IDM_REFERENCES]:
         if r.get("status") not in ("finished", "skipped (finished)"):
             continue
         label = r["algo"] + ("" if r.get("variant") in (None, "default", "reference")
                              else f"-{r['variant']}")
         rows.setdefault(label, []).append(r)
-    out: dict[str, dict[str, np.ndarray]] = {"compliance": {}, "smoothness": {}}
+    paced = pace_bars(scenarios, stress, bare_idm=bare)
+    out: dict[str, dict[str, np.ndarray]] = {"compliance": {}, "smoothness": {}, "pace": {}}
     for label, runs in rows.items():
         comp = np.full((len(runs), len(scenarios)), np.nan)
         smooth = np.full_like(comp, np.nan)
+        pace = np.full((len(runs), len(paced)), np.nan)
         for i, r in enumerate(runs):
+            for j, (name, ref) in enumerate(paced.items()):
+                delay = figures_of(name, r).get("mean_delay_s", np.nan)
+                pace[i, j] = min(ref / max(delay, 1e-12), PACE_CAP) if np.isfinite(delay) else 0.0
             for j, name in enumerate(scenarios):
                 f = figures_of(name, r)
                 if not f:
@@ -161,6 +172,8 @@ def score_matrices(results: list[dict], references: list[dict], scenarios: Itera
         keep = ~np.isnan(comp).any(axis=0)
         out["compliance"][label] = comp[:, keep]
         out["smoothness"][label] = smooth[:, keep]
+        if pace.size:
+            out["pace"][label] = pace
     return out
 
 
@@ -185,9 +198,9 @@ def write_grid_statistics(scores: dict[str, dict[str, np.ndarray]], out_dir: Pat
         tables.append(est.assign(score=name))
         algos = [a for a in by_algo if not a.startswith("idm")]
         pairs = [(x, y) for i, x in enumerate(algos) for y in algos[i + 1:]]
-        pairs += [(x, ref) for x in algos for ref in ("idm", "idm-bare") if ref in by_algo]
+        pairs += [(x, ref) for x in algos for ref in IDM_REFERENCES if ref in by_algo]
         pois.append(probability_of_improvement(by_algo, pairs, reps).assign(score=name))
-        hi = 1.0 if name == "compliance" else SMOOTHNESS_CAP
+        hi = {"compliance": 1.0, "pace": PACE_CAP}.get(name, SMOOTHNESS_CAP)
         taus = np.linspace(0.0, hi, 41)
         profiles[name] = (taus, *performance_profiles(by_algo, taus, reps))
     stats = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()

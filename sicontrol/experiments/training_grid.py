@@ -283,16 +283,19 @@ def run_grid(tasks: list[GridTask], backend: str = "local", workers: int = 2,
 
 
 def reference_rows() -> list[dict]:
-    """IDM with and without the shield on every evaluation scenario, and the recorded human
-    followers on the recorded pairs, measured like the runs (deterministic: one 'seed' each)."""
+    """IDM with and without the shield and IDM tuned on validation (`competence.TUNED_IDM`, with
+    the shield) on every evaluation scenario, and the recorded human followers on the recorded
+    pairs, measured like the runs (deterministic: one 'seed' each)."""
     from sicontrol.controllers import make_controller
-    from sicontrol.experiments.competence import IDM_BASELINES, measure
+    from sicontrol.experiments.competence import IDM_BASELINES, TUNED_IDM, measure
 
     rows = []
-    references = [(spec, eval_scenarios()) for spec in IDM_BASELINES] + [("human", ("pairs_test",))]
+    references = [(spec, eval_scenarios()) for spec in (*IDM_BASELINES, TUNED_IDM)] + \
+        [("human", ("pairs_test",))]
+    names = {IDM_BASELINES[1]: "idm-bare", TUNED_IDM: "idm-tuned"}
     for spec, scenarios in references:
         metrics = measure(make_controller(spec), scenarios)
-        name = "idm-bare" if spec == IDM_BASELINES[1] else spec
+        name = names.get(spec, spec)
         rows.append({"algo": name, "variant": "reference", "seed": 0, "status": "finished", **metrics})
     return rows
 

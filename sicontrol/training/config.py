@@ -95,6 +95,9 @@ class Selection(StrictModel):
     keep_all: bool = Field(False, description=(
         "also keep every evaluated policy, as candidates/<decisions>.zip (0.1-0.3 MB each), to "
         "study selection afterwards (benchmarks/selection_oracle.py)"))
+    pace: bool = Field(False, description=(
+        "also hold the validation scenarios whose every case must cross to the pace bar (a mean "
+        "delay at most 10 % above bare IDM's): a failed check like any other"))
 
 
 class AlgoConfig(FileModel):

@@ -49,8 +49,8 @@ class ValidationScore:
         return (self.score, -self.jerk)
 
 
-def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: dict[str, float]
-                     ) -> ValidationScore:
+def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: dict[str, float],
+                     pace_bars: dict[str, float] | None = None) -> ValidationScore:
     """F, U and J of a policy's validation figures; policies are ordered by (-(F + U), -J).
 
     F counts the competence checks (`experiments.competence.checks`, each validation scenario held
@@ -60,14 +60,15 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     (share of cases that did not cross) x (that scenario's number of checks): where a policy never
     reaches the line it passes most of the scenario's other checks, so without U a policy that
     stands still fails one or two checks there and beats most that drive. J only breaks ties of
-    F + U (lexicographic): comfort never buys a failed check or a case left short.
+    F + U (lexicographic): comfort never buys a failed check or a case left short. With
+    `pace_bars` (`selection.pace`: bare IDM's mean delay per scenario, s) F counts the pace checks.
     """
     from sicontrol.experiments.competence import CROSSES, checks, figures_of
 
     failures, uncrossed, jerks = [], 0.0, []
     for name in names:
         f = figures_of(name, metrics)
-        c = checks(name, f, comfort_bars.get(name))
+        c = checks(name, f, comfort_bars.get(name), pace_bar=(pace_bars or {}).get(name))
         failures += [f"{name}: {check}" for check, ok in c.items() if not ok]
         if CROSSES in c:
             uncrossed += (1.0 - f["crossed_pct"] / 100.0) * len(c)
@@ -101,6 +102,7 @@ class ModelSelection(BaseCallback):
         self.every = config.selection.every
         self.comfort_names = [n for n in self.names if BARS_OF.get(n, n) == COMFORT_SCENARIO]
         self.comfort_bars: dict[str, float] | None = None
+        self.pace_bars: dict[str, float] = {}
         self.best_key: tuple[float, float] = (float("-inf"), float("-inf"))
         self.last = 0  # the grid point (a multiple of every) of the last evaluation
         self.evaluated_at: int | None = None  # the decision count it ran at
@@ -137,12 +139,17 @@ class ModelSelection(BaseCallback):
         return True
 
     def _bars(self) -> dict[str, float]:
+        """Bare IDM's mean |jerk| on the hard-brake variants (and, with `pace`, its mean delay on
+        the scenarios whose every case must cross, in `pace_bars`), measured once."""
         if self.comfort_bars is None:
             from sicontrol.controllers import make_controller
-            from sicontrol.experiments.competence import IDM_BASELINES, figures_of, measure
+            from sicontrol.experiments.competence import IDM_BASELINES, figures_of, measure, pace_bars
 
-            bare = measure(make_controller(IDM_BASELINES[1]), self.comfort_names)
+            pace = self.config.selection.pace
+            bare = measure(make_controller(IDM_BASELINES[1]),
+                           self.names if pace else self.comfort_names)
             self.comfort_bars = {n: figures_of(n, bare)["mean_abs_jerk"] for n in self.comfort_names}
+            self.pace_bars = pace_bars(self.names, bare_idm=bare) if pace else {}
         return self.comfort_bars
 
     def _measure(self, model: Path) -> ValidationScore:
@@ -150,7 +157,8 @@ class ModelSelection(BaseCallback):
         from sicontrol.training.policy import TrainedPolicy
 
         metrics = measure(TrainedPolicy(self.run_dir, self.config, model_path=model), self.names)
-        return validation_score(metrics, self.names, self._bars())
+        comfort = self._bars()
+        return validation_score(metrics, self.names, comfort, self.pace_bars)
 
     def evaluate(self) -> ValidationScore:
         """Evaluate the current policy; keep it if it beats the best so far."""
