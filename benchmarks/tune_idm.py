@@ -77,10 +77,12 @@ def main() -> None:
         rows = list(pool.map(judge, specs))
     df = pd.DataFrame(rows)
     df["order"] = range(len(df))
-    df = df.sort_values(["val_failed", "val_U", "val_J", "order"], kind="stable")
+    df["val_score"] = -(df["val_failed"] + df["val_U"])  # ValidationScore.score
+    df = df.sort_values(["val_score", "val_J", "order"], ascending=[False, True, True],
+                        kind="stable")
     pd.set_option("display.width", 250)
     pd.set_option("display.max_colwidth", 120)
-    print(df.drop(columns="order").head(10).to_string(index=False))
+    print(df.drop(columns=["order", "val_score"]).head(10).to_string(index=False))
     print(f"\nchosen on validation: {df.iloc[0]['spec']}; on test and stress: "
           f"{df.iloc[0]['test_stress_failed']}")
     print(f"{int(df['passes_all'].sum())} of {len(df)} candidates pass every check of test and "

@@ -248,7 +248,7 @@ def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
 
 def test_the_pace_check_by_hand():
     """`selection.pace`: the validation matrix's mean delay at most 10 % above bare IDM's (here a
-    bar of 10 s: 11.0 s passes, 11.1 s fails, no crossing fails); it counts in F and among the
+    bar of 10 s: 10.9 s passes, 11.1 s fails, no crossing fails); it counts in F and among the
     checks U weighs; without pace bars there is no such check."""
     from sicontrol.experiments.competence import PACE_CHECK, checks
 
@@ -260,12 +260,12 @@ def test_the_pace_check_by_hand():
     def v(delay, pace=None, crossed=100.0):
         m = {f"{name}/{k}": x for k, x in (sm | {"mean_delay_s": delay, "crossed_pct": crossed}).items()}
         return validation_score(m, [name], {}, pace)
-    assert v(11.0, {name: 10.0}).failed == 0
+    assert v(10.9, {name: 10.0}).failed == 0
     slow = v(11.1, {name: 10.0})
     assert slow.failed == 1 and slow.failures == (f"{name}: {PACE_CHECK}",)
     assert v(float("nan"), {name: 10.0}, crossed=0.0).failed == 2  # none crosses: nor the pace
     assert v(11.1).failed == 0  # no pace bars: no pace check
-    assert v(11.0, {name: 10.0}, crossed=50.0).uncrossed == pytest.approx(0.5 * 7)  # 7 checks
+    assert v(10.9, {name: 10.0}, crossed=50.0).uncrossed == pytest.approx(0.5 * 7)  # 7 checks
     f = {k: x for k, x in (sm | {"mean_delay_s": 30.0}).items()}
     assert PACE_CHECK not in checks("hard_brake", f | {"crossed_pct": 100.0}, None, pace_bar=1.0)
     assert not checks("stress/x", f, None, stress=True, pace_bar=20.0)[PACE_CHECK]  # 30 > 22
@@ -284,6 +284,10 @@ def test_pace_bars_are_bare_idm_delays_where_every_case_must_cross():
              "validation/signal_matrix_validation"]
     assert pace_bars(names, ["stress/long"], bare_idm=bare) == {
         "signal_matrix": 9.5, "stress/long": 26.0, "validation/signal_matrix_validation": 10.0}
+    # where bare IDM crossed no case (NaN) or had no delay, there is no relative bar
+    odd = bare | {"stress/long/mean_delay_s": float("nan"), "signal_matrix/mean_delay_s": 0.0}
+    assert pace_bars(names, ["stress/long"], bare_idm=odd) == {
+        "validation/signal_matrix_validation": 10.0}
     # measured: bare IDM's delays, the mean of its per-case delay on the scenario
     from sicontrol.experiments.competence import _idm, summaries
 
@@ -314,5 +318,6 @@ def test_a_run_with_pace_selection_logs_the_pace_check(cli, tmp_path):
         delay = measure(policy, [name])[f"{name}/mean_delay_s"]
         assert (PACE_CHECK in str(row.failed)) == (not delay <= 1.1 * bar)
     sel = ModelSelection(run, config)
-    assert sel._measure(run / "best" / "model.zip").failed in set(log["failed_checks"])
+    kept = log[log["best"] == 1].iloc[-1]  # the last row that became the best is best/
+    assert sel._measure(run / "best" / "model.zip").failed == kept["failed_checks"]
     assert sel.pace_bars == {name: pytest.approx(bar)}

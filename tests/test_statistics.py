@@ -61,7 +61,7 @@ def test_performance_profile_by_hand():
     assert cis["a"].shape == (2, 4)
 
 
-def _row(algo, jerk, reds=0, variant="default", delay=10.0):
+def _row(algo, jerk, reds=0, variant="default", delay=10.0, crossed=100.0):
     return {"algo": algo, "variant": variant, "seed": 0, "status": "finished",
             "hard_brake/collisions": 0, "hard_brake/red_violations": 0, "hard_brake/shield_pct": 0.0,
             "hard_brake/min_gap": 3.0, "hard_brake/max_decel": 3.0, "hard_brake/max_accel": 1.0,
@@ -70,7 +70,7 @@ def _row(algo, jerk, reds=0, variant="default", delay=10.0):
             "signal_matrix/shield_pct": 0.0, "signal_matrix/min_gap": 400.0,
             "signal_matrix/max_decel": 3.0, "signal_matrix/max_accel": 2.0,
             "signal_matrix/mean_abs_jerk": 0.2, "signal_matrix/rms_jerk_10hz": 1.0,
-            "signal_matrix/crossed_pct": 100.0, "signal_matrix/max_stop_distance": 2.0,
+            "signal_matrix/crossed_pct": crossed, "signal_matrix/max_stop_distance": 2.0,
             "hard_brake/max_speed": 12.0, "hard_brake/over_limit_pct": 0.0,
             "signal_matrix/max_speed": 15.0, "signal_matrix/over_limit_pct": 0.0,
             "signal_matrix/mean_delay_s": delay}
@@ -98,3 +98,7 @@ def test_score_matrices_by_hand():
     assert tuned["pace"]["idm-tuned"].tolist() == [[pytest.approx(10 / 11)]]
     fast = score_matrices([_row("td3", 0.1, delay=1.0)], refs, ["hard_brake", "signal_matrix"], None)
     assert fast["pace"]["td3"].tolist() == [[2.0]]
+    # times the share that crosses: half the cases at IDM's delay score 0.5, not 1
+    half = score_matrices([_row("td3", 0.1, delay=10.0, crossed=50.0)], refs,
+                          ["hard_brake", "signal_matrix"], None)
+    assert half["pace"]["td3"].tolist() == [[0.5]]

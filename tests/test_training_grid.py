@@ -276,7 +276,7 @@ def test_the_results_page_judges_the_pace_apart_from_competence():
     counts as slower (`load_grid` measures such older runs anew)."""
     from sicontrol.experiments.results import slower
 
-    pace = {"signal_matrix": 10.0, "stress/long": 20.0}
+    pace = {"signal_matrix": 10.0, "stress/long": 20.0, "pairs_test": 1.0}
     sm = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "crossed_pct": 100.0,
           "over_limit_pct": 0.0, "max_stop_distance": 2.0}
     run = {**{f"signal_matrix/{k}": v for k, v in (sm | {"mean_delay_s": 11.2}).items()},

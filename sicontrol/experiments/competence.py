@@ -154,8 +154,10 @@ def pace_bars(names: Iterable[str], stress: Iterable[str] = (),
     out = {}
     for name in names:
         f = figures_of(name, metrics)
-        if "mean_delay_s" in f and must_cross(name, "crossed_pct" in f, name in stress):
-            out[name] = f["mean_delay_s"]
+        bar = f.get("mean_delay_s", np.nan)
+        # a bar IDM never crossed for (NaN), or a delay of 0 or less, is no relative bar
+        if np.isfinite(bar) and bar > 0 and must_cross(name, "crossed_pct" in f, name in stress):
+            out[name] = bar
     return out
 
 
@@ -169,7 +171,8 @@ def judge(metrics: dict[str, float], names: Iterable[str], bar: float | None,
           stress: Iterable[str] = (), pace: dict[str, float] | None = None) -> pd.DataFrame:
     """A row per scenario: its figures, the checks that failed, and whether all passed, from
     `scenario_metrics` figures (of several scenarios, or a grid run's result.json); with `pace`
-    (`pace_bars`) the pace checks too."""
+    (`pace_bars`) the pace checks too, and then `passed` means every bar *and* the pace (as
+    benchmarks/tune_idm.py judges a contender); the results page keeps the pace apart."""
     stress = set(stress)
     pace = pace or {}
     rows = []

@@ -437,8 +437,8 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "checks that pass (the comfort check aside); `smoothness` = bare IDM's mean \\|jerk\\| over "
         "the run's (1 = as smooth as IDM without the shield, capped at 5); `pace` = bare IDM's "
         "mean delay over the run's, on the scenarios whose every case must cross (1 = as fast as "
-        "IDM, 0 where no case crosses, capped at 2): read smoothness with it. IQM and mean over all "
-        "(run, scenario) scores with stratified bootstrap 95 % CIs; IDM is deterministic "
+        "IDM, capped at 2), times the share of cases that cross: read smoothness with it. IQM and mean over all "
+        "(run, scenario) scores with stratified bootstrap 95 % CIs; IDM (each of its three rows) is deterministic "
         "(one run).", "",
         stats_md, "",
         "Probability of improvement (per scenario P(X > Y), ties a half, averaged over scenarios):",

@@ -18,8 +18,8 @@ Three scores per (run, scenario), from the grid's result.json figures (docs/resu
 - `smoothness`: bare IDM's mean |jerk| on the scenario over the run's (1 = as smooth as IDM
   without the shield; capped at SMOOTHNESS_CAP so that a policy that hardly moves cannot dominate);
 - `pace`: bare IDM's mean delay over the run's, on the scenarios whose every case must cross
-  (1 = as fast as IDM; 0 where no case crosses; capped at PACE_CAP): smoothness bought with time
-  shows here.
+  (1 = as fast as IDM; capped at PACE_CAP), times the share of cases that cross (0 where none
+  does): smoothness bought with time shows here.
 """
 
 from __future__ import annotations
@@ -159,8 +159,13 @@ def score_matrices(results: list[dict], references: list[dict], scenarios: Itera
         pace = np.full((len(runs), len(paced)), np.nan)
         for i, r in enumerate(runs):
             for j, (name, ref) in enumerate(paced.items()):
-                delay = figures_of(name, r).get("mean_delay_s", np.nan)
-                pace[i, j] = min(ref / max(delay, 1e-12), PACE_CAP) if np.isfinite(delay) else 0.0
+                f = figures_of(name, r)
+                if "mean_delay_s" not in f:
+                    continue  # no figures for the scenario: the column is dropped below
+                delay, crossed = f["mean_delay_s"], f["crossed_pct"] / 100.0
+                # times the share that crosses: a few fast crossings do not make a fast policy
+                pace[i, j] = crossed * min(ref / max(delay, 1e-12), PACE_CAP) \
+                    if np.isfinite(delay) else 0.0
             for j, name in enumerate(scenarios):
                 f = figures_of(name, r)
                 if not f:
@@ -173,14 +178,14 @@ def score_matrices(results: list[dict], references: list[dict], scenarios: Itera
         out["compliance"][label] = comp[:, keep]
         out["smoothness"][label] = smooth[:, keep]
         if pace.size:
-            out["pace"][label] = pace
+            out["pace"][label] = pace[:, ~np.isnan(pace).any(axis=0)]
     return out
 
 
 def write_grid_statistics(scores: dict[str, dict[str, np.ndarray]], out_dir: Path,
                           reps: int = REPS) -> dict[str, pd.DataFrame]:
     """statistics.csv (IQM and mean with CIs per score and algorithm), improvement.csv (P(X > Y)
-    between every two algorithms and of each against IDM with and without the shield) and the
+    between every two algorithms and of each against IDM with and without the shield and tuned) and the
     figures intervals.png, profiles.png, improvement.png into `out_dir`."""
     import matplotlib
 

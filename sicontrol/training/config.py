@@ -97,7 +97,7 @@ class Selection(StrictModel):
         "study selection afterwards (benchmarks/selection_oracle.py)"))
     pace: bool = Field(False, description=(
         "also hold the validation scenarios whose every case must cross to the pace bar (a mean "
-        "delay at most 10 % above bare IDM's): a failed check like any other"))
+        "delay at most competence.PACE = 10 % above bare IDM's): a failed check like any other"))
 
 
 class AlgoConfig(FileModel):
