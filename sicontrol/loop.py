@@ -42,16 +42,26 @@ RewardFn = Callable[[Transition], dict[str, np.ndarray]]
 ActionSpan = Literal["limits", "effective"]
 
 
+# How a residual action moves the residual once per decision: 'change', r' = r + u x max_change
+# (u is the residual's rate); 'target', r' moves toward u x span by at most max_change (u is the
+# residual it asks for, so u = 0 leads back to the base law).
+ResidualAction = Literal["change", "target"]
+
+
 class Residual(StrictModel):
     """The action as a bounded correction to a car-following law (residual policy learning):
-    every physics step a = clip(base(state) + r, a_min, a_max), the residual r (m/s^2) changed by
-    the action once per decision, r' = clip(r + u x max_change, -span, span), and 0 at a reset
+    every physics step a = clip(base(state) + r, a_min, a_max), the residual r (m/s^2) moved by
+    the action once per decision (`action`) within [-span, span], and 0 at a reset
     (docs/model.md, "Residual action")."""
 
     base: str = Field("idm", description="the car-following law the residual corrects, as a "
                       "controller spec of idm, acc or gipps ('idm:T=1.2'), re-evaluated every "
                       "physics step on the effective leader")
     span: PositiveFloat = Field(1.0, le=MAX_ACCEL, description="the residual's bound (m/s^2)")
+    action: ResidualAction = Field("change", description=(
+        "'change': r' = clip(r + u x max_change, -span, span); 'target': r' = r + clip(u x span - "
+        "r, -max_change, max_change), the residual asked for, reached at up to max_change per "
+        "decision"))
 
     @field_validator("base")
     @classmethod
@@ -288,8 +298,10 @@ class DecisionLoop:
         u = np.asarray(action, dtype=float).reshape(self.n)
         if self.residual is not None:
             u = np.minimum(np.maximum(u, -1.0), 1.0)
-            span = self.residual.span
-            return np.minimum(np.maximum(self.r + u * self.max_change, -span), span)
+            span, m = self.residual.span, self.max_change
+            if self.residual.action == "target":
+                return self.r + np.minimum(np.maximum(u * span - self.r, -m), m)
+            return np.minimum(np.maximum(self.r + u * m, -span), span)
         if self.max_change is None:
             return action_to_accel(u, c.a_min, c.a_max)
         u = np.minimum(np.maximum(u, -1.0), 1.0)

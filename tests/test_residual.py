@@ -66,6 +66,28 @@ def test_the_residual_changes_by_max_change_within_its_span_and_adds_to_idm():
     np.testing.assert_allclose(seen[0], idm + np.array([0.25, -0.25, 0.0, 0.1]), atol=1e-12)
 
 
+def test_a_target_residual_moves_toward_u_times_span_by_at_most_max_change():
+    # 'target': the action is the residual asked for (u x span), reached at up to max_change per
+    # decision; by hand with span 1, max_change 0.25.
+    cases = expand_cases(load_scenario("hard_brake"))
+    sim = _sim(cases * 4)
+    loop = DecisionLoop(sim, None, 0.4, 0.25, residual=Residual(span=1.0, action="target"))
+    loop.reset()
+    assert loop.accelerations(np.array([1.0, 0.1, -0.6, 3.0])) == pytest.approx(
+        [0.25, 0.1, -0.25, 0.25])
+    loop.r = np.array([0.9, -0.9, 0.3, 0.3])
+    # u = 0 asks for the base law again: back toward 0, never past it
+    assert loop.accelerations(np.array([1.0, 0.0, 0.0, 0.2])) == pytest.approx(
+        [1.0, -0.65, 0.05, 0.2])
+    # held at a target, the residual stays there: decisions of u = -0.5 from 0 reach -0.5, stay
+    loop.reset()
+    seen = []
+    for _ in range(4):
+        loop.step(np.full(sim.n, -0.5))
+        seen.append(loop.r[0])
+    assert seen == pytest.approx([-0.25, -0.5, -0.5, -0.5])
+
+
 def test_the_residual_is_added_to_the_base_law_on_every_physics_step_of_the_hold():
     # IDM re-evaluated on each step's own state (captured before the step), plus the residual
     # held over the decision; two decisions, the second changing r again
