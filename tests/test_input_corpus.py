@@ -224,6 +224,12 @@ ERRORS = [
      "--time-scale", "finite"),
     ("seed-negative", {"s.yaml": SCENARIO + "seed: -1\n"},
      "scenarios validate {dir}/s.yaml", "s.yaml", "seed", "greater than or equal to 0"),
+    ("algo-bars-unknown", {"s.yaml": SCENARIO, "a.yaml": ALGO + "selection: {scenarios: [{dir}/s.yaml], "
+                           "bars: {{dir}/s.yaml: hardbrake}}\n"},
+     "train --config {dir}/a.yaml", "a.yaml", "selection.bars", "not a test scenario"),
+    ("algo-bars-not-validated", {"s.yaml": SCENARIO, "a.yaml": ALGO + "selection: {bars: {{dir}/s.yaml: "
+                                 "hard_brake}}\n"},
+     "train --config {dir}/a.yaml", "a.yaml", "selection.bars", "not one of selection.scenarios"),
     ("algo-seed-negative", {"s.yaml": SCENARIO, "a.yaml": ALGO + "seed: -1\n"},
      "train --config {dir}/a.yaml", "a.yaml", "seed", "greater than or equal to 0"),
     ("uniform-nan", {"s.yaml": SCENARIO + "grid:\n  follower.speed: {uniform: [.nan, 1]}\n"},

@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 
 from sicontrol.experiments.competence import TEST_SCENARIOS, stress_scenarios
-from sicontrol.scenario import expand_cases, load_scenario
+from sicontrol.scenario import SCENARIO_DIR, expand_cases, load_scenario
 from sicontrol.training.config import VALIDATION_SCENARIOS
-from sicontrol.training.selection import validation_score
+from sicontrol.training.selection import ModelSelection, validation_score
 
 from test_training import SMALL, EXTRA, train
 
@@ -52,6 +52,45 @@ def test_validation_score_by_hand():
                          {"validation/hard_brake_validation": 0.2})
     assert (v.failed, v.uncrossed, v.jerk) == (3, 0.0, 0.3) and v.score == -3
     assert v.key == (-3, -0.3)
+
+
+def test_a_users_validation_scenarios_are_held_to_the_bars_selection_bars_names():
+    """A validation scenario of the user's, given by path, is held to the bars of every scenario
+    unless `selection.bars` names the test scenario it varies: then a hard-brake variant has the
+    gap, limits and comfort checks, a signal-matrix variant "every case crosses" (U counts its
+    cases left short) and a pace bar, as the shipped ones have."""
+    from sicontrol.experiments.competence import CROSSES, pace_bars
+
+    hb, sm = "/data/my_brake.yaml", "/data/my_matrix.yaml"
+    base = {"collisions": 0, "red_violations": 0, "shield_pct": 0.0, "max_decel": 3.0,
+            "max_accel": 1.0, "rms_jerk_10hz": 0.5, "max_speed": 11.0, "over_limit_pct": 0.0}
+    metrics = {f"{hb}/{k}": v for k, v in (base | {"min_gap": 1.0, "mean_abs_jerk": 0.3}).items()}
+    metrics |= {f"{sm}/{k}": v for k, v in (base | {"min_gap": 50.0, "mean_abs_jerk": 0.1,
+                                                    "crossed_pct": 50.0, "max_stop_distance": 2.0,
+                                                    "mean_delay_s": 12.0}).items()}
+    names, comfort = [hb, sm], {hb: 0.2}
+    plain = validation_score(metrics, names, comfort)
+    assert (plain.failed, plain.uncrossed) == (0, 0.0)  # nothing but the common bars: all pass
+    bars_of = {hb: "hard_brake", sm: "signal_matrix"}
+    held = validation_score(metrics, names, comfort, bars_of=bars_of)
+    # min gap 1.0 < 1.5 m and 0.3 not below the comfort bar 0.2; half the matrix left short
+    assert held.failed == 3 and f"{sm}: {CROSSES}" in held.failures
+    assert held.uncrossed == pytest.approx(0.5 * 6)  # 6 checks on a signal-matrix variant
+    assert pace_bars(names, bare_idm=metrics) == {}
+    assert pace_bars(names, bare_idm=metrics, bars_of=bars_of) == {sm: 12.0}
+
+
+def test_model_selection_takes_comfort_bars_where_selection_bars_says(tmp_path):
+    from sicontrol.training.config import load_algo_config
+
+    path = str(SCENARIO_DIR / "validation" / "hard_brake_validation.yaml")
+    config = load_algo_config("ddpg")
+
+    def selecting(bars):
+        return config.model_copy(update={"selection": config.selection.model_copy(
+            update={"scenarios": [path], "bars": bars})})
+    assert ModelSelection(tmp_path, selecting({path: "hard_brake"})).comfort_names == [path]
+    assert ModelSelection(tmp_path, selecting({})).comfort_names == []
 
 
 def test_a_policy_that_stands_still_does_not_beat_one_that_drives():

@@ -19,7 +19,7 @@ smoother than IDM only because it drives more slowly passes them (docs/results.m
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -44,11 +44,20 @@ TUNED_IDM = "idm:T=2,a_max=1.5,b=3"
 CROSSES = "every case crosses"  # the check's name (model selection's U reads it)
 PACE = 10.0  # %: the most a policy's mean delay may exceed bare IDM's where every case must cross
 PACE_CHECK = f"at IDM's pace (delay <= IDM's + {PACE:g} %)"
-# Scenarios held to the bars of a test scenario they vary (model selection's validation set).
+# Scenarios held to the bars of a test scenario they vary (model selection's validation set; a
+# user's own validation scenarios say theirs in `selection.bars`).
 BARS_OF = {"validation/hard_brake_validation": "hard_brake",
            "validation/signal_matrix_validation": "signal_matrix",
            "validation/pairs_validation": "pairs_test",
            "validation/ou_validation": "ou_leader"}
+
+
+def held_to(name: str, bars_of: Mapping[str, str] | None = None) -> str:
+    """The scenario whose bars `name` is held to: `bars_of[name]` (a run's `selection.bars`), a
+    shipped validation scenario's test scenario (BARS_OF), else `name` itself."""
+    if bars_of and name in bars_of:
+        return bars_of[name]
+    return BARS_OF.get(name, name)
 
 
 def stress_scenarios() -> tuple[str, ...]:
@@ -108,7 +117,7 @@ def figures_of(name: str, metrics: dict[str, float]) -> dict[str, float]:
 def must_cross(name: str, has_signal: bool, stress: bool) -> bool:
     """Whether every case of the scenario must cross the line (signal_matrix and its validation
     variant, and every stress scenario with a signal)."""
-    return has_signal and (BARS_OF.get(name, name) == "signal_matrix" or stress)
+    return has_signal and (held_to(name) == "signal_matrix" or stress)
 
 
 def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bool = False,
@@ -117,7 +126,7 @@ def checks(name: str, f: dict[str, float], comfort_bar: float | None, stress: bo
     (`figures_of`; a scenario with a signal has `crossed_pct`). With `pace_bar` (bare IDM's mean
     delay there, s) a scenario whose every case must cross has the pace check too."""
     has_signal = "crossed_pct" in f
-    name = BARS_OF.get(name, name)
+    name = held_to(name)
     limit = SHIELD_SHARE_STRESS if stress else SHIELD_SHARE
     out = {"no collision": f["collisions"] == 0, "no red violation": f["red_violations"] == 0,
            f"shield < {limit:g} %": f["shield_pct"] < limit,
@@ -144,19 +153,22 @@ def comfort_bar() -> float:
 
 
 def pace_bars(names: Iterable[str], stress: Iterable[str] = (),
-              bare_idm: dict[str, float] | None = None) -> dict[str, float]:
-    """Bare IDM's mean delay (s) on each of `names` whose every case must cross: the pace bars,
-    from `bare_idm` (its `measure` figures) where given, else measured now."""
+              bare_idm: dict[str, float] | None = None,
+              bars_of: Mapping[str, str] | None = None) -> dict[str, float]:
+    """Bare IDM's mean delay (s) on each of `names` whose every case must cross (each held to the
+    bars of `held_to(name, bars_of)`): the pace bars, from `bare_idm` (its `measure` figures)
+    where given, else measured now."""
     names, stress, metrics = list(names), set(stress), bare_idm
     if metrics is None:
         metrics = measure(_idm(bare=True), [n for n in names if n in stress
-                                            or BARS_OF.get(n, n) == "signal_matrix"])
+                                            or held_to(n, bars_of) == "signal_matrix"])
     out = {}
     for name in names:
         f = figures_of(name, metrics)
         bar = f.get("mean_delay_s", np.nan)
         # a bar IDM never crossed for (NaN), or a delay of 0 or less, is no relative bar
-        if np.isfinite(bar) and bar > 0 and must_cross(name, "crossed_pct" in f, name in stress):
+        if np.isfinite(bar) and bar > 0 and must_cross(held_to(name, bars_of), "crossed_pct" in f,
+                                                       name in stress):
             out[name] = bar
     return out
 

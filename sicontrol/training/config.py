@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import Field, PositiveFloat, PositiveInt, ValidationError, model_validator
+from pydantic import (Field, PositiveFloat, PositiveInt, ValidationError, ValidationInfo,
+                      field_validator, model_validator)
 
 from sicontrol.inputs import MAX_ACCEL, MAX_GAIN, MAX_TIME, FileModel, InputError, Seed, \
     StrictModel, finite_tree, format_loc, load_model, validation_to_input_error, warn_input
@@ -98,6 +99,26 @@ class Selection(StrictModel):
     pace: bool = Field(False, description=(
         "also hold the validation scenarios whose every case must cross to the pace bar (a mean "
         "delay at most competence.PACE = 10 % above bare IDM's): a failed check like any other"))
+    bars: dict[str, str] = Field(default_factory=dict, description=(
+        "the test scenario (hard_brake, signal_matrix, ou_leader or pairs_test) whose bars each "
+        "of your own validation scenarios is held to, as {scenario: test scenario}: hard_brake's "
+        "add the gap, the limits and the comfort bar, signal_matrix's that every case crosses "
+        "(and the pace); the shipped validation scenarios are held to the ones they vary"))
+
+    @field_validator("bars")
+    @classmethod
+    def _bars(cls, bars: dict[str, str], info: ValidationInfo) -> dict[str, str]:
+        from sicontrol.experiments.competence import TEST_SCENARIOS
+
+        scenarios = info.data.get("scenarios", [])
+        for name, test in bars.items():
+            if name not in scenarios:
+                raise ValueError(f"'{name}' is not one of selection.scenarios "
+                                 f"({', '.join(scenarios)})")
+            if test not in TEST_SCENARIOS:
+                raise ValueError(f"{name}: '{test}' is not a test scenario; expected one of "
+                                 f"{', '.join(TEST_SCENARIOS)}")
+        return bars
 
 
 class AlgoConfig(FileModel):

@@ -50,7 +50,8 @@ class ValidationScore:
 
 
 def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: dict[str, float],
-                     pace_bars: dict[str, float] | None = None) -> ValidationScore:
+                     pace_bars: dict[str, float] | None = None,
+                     bars_of: dict[str, str] | None = None) -> ValidationScore:
     """F, U and J of a policy's validation figures; policies are ordered by (-(F + U), -J).
 
     F counts the competence checks (`experiments.competence.checks`, each validation scenario held
@@ -62,13 +63,15 @@ def validation_score(metrics: dict[str, float], names: list[str], comfort_bars: 
     stands still fails one or two checks there and beats most that drive. J only breaks ties of
     F + U (lexicographic): comfort never buys a failed check or a case left short. With
     `pace_bars` (`selection.pace`: bare IDM's mean delay per scenario, s) F counts the pace checks.
+    `bars_of` (`selection.bars`) names the test scenario a scenario of the user's is held to.
     """
-    from sicontrol.experiments.competence import CROSSES, checks, figures_of
+    from sicontrol.experiments.competence import CROSSES, checks, figures_of, held_to
 
     failures, uncrossed, jerks = [], 0.0, []
     for name in names:
         f = figures_of(name, metrics)
-        c = checks(name, f, comfort_bars.get(name), pace_bar=(pace_bars or {}).get(name))
+        c = checks(held_to(name, bars_of), f, comfort_bars.get(name),
+                   pace_bar=(pace_bars or {}).get(name))
         failures += [f"{name}: {check}" for check, ok in c.items() if not ok]
         if CROSSES in c:
             uncrossed += (1.0 - f["crossed_pct"] / 100.0) * len(c)
@@ -94,13 +97,15 @@ class ModelSelection(BaseCallback):
 
     def __init__(self, run_dir: Path, config: AlgoConfig):
         super().__init__()
-        from sicontrol.experiments.competence import BARS_OF, COMFORT_SCENARIO
+        from sicontrol.experiments.competence import COMFORT_SCENARIO, held_to
 
         assert config.selection is not None
         self.run_dir, self.config = run_dir, config
         self.names = list(config.selection.scenarios)
+        self.bars_of = dict(config.selection.bars)
         self.every = config.selection.every
-        self.comfort_names = [n for n in self.names if BARS_OF.get(n, n) == COMFORT_SCENARIO]
+        self.comfort_names = [n for n in self.names
+                              if held_to(n, self.bars_of) == COMFORT_SCENARIO]
         self.comfort_bars: dict[str, float] | None = None
         self.pace_bars: dict[str, float] = {}
         self.best_key: tuple[float, float] = (float("-inf"), float("-inf"))
@@ -149,7 +154,8 @@ class ModelSelection(BaseCallback):
             bare = measure(make_controller(IDM_BASELINES[1]),
                            self.names if pace else self.comfort_names)
             self.comfort_bars = {n: figures_of(n, bare)["mean_abs_jerk"] for n in self.comfort_names}
-            self.pace_bars = pace_bars(self.names, bare_idm=bare) if pace else {}
+            self.pace_bars = pace_bars(self.names, bare_idm=bare, bars_of=self.bars_of) \
+                if pace else {}
         return self.comfort_bars
 
     def _measure(self, model: Path) -> ValidationScore:
@@ -158,7 +164,7 @@ class ModelSelection(BaseCallback):
 
         metrics = measure(TrainedPolicy(self.run_dir, self.config, model_path=model), self.names)
         comfort = self._bars()
-        return validation_score(metrics, self.names, comfort, self.pace_bars)
+        return validation_score(metrics, self.names, comfort, self.pace_bars, self.bars_of)
 
     def evaluate(self) -> ValidationScore:
         """Evaluate the current policy; keep it if it beats the best so far."""
