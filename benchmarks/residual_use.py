@@ -9,8 +9,12 @@ delay per case (`delay_s` of summary.csv, s) of the policy and of its base contr
 the mean |jerk| (m/s^3) of both. A policy that kept r near 0 drives as its base law; what it uses
 is what it learned, and a residual held below 0 buys smoothness with time.
 
+The residual's reversals per minute (a change of r against the sign of the last one) show a
+policy that alternates r decision by decision: 150 per minute at 0.4 s decisions.
+
 Run:  .venv/bin/python benchmarks/residual_use.py RUN [RUN ...]
                                                   [--scenarios hard_brake signal_matrix pairs_test]
+                                                  [--model checkpoints/model.zip]
 """
 
 from __future__ import annotations
@@ -25,13 +29,29 @@ from sicontrol.metrics import summarize
 from sicontrol.rollout import make_loop, rollout
 from sicontrol.scenario import load_cases
 from sicontrol.simulator import Simulator
-from sicontrol.training.run import load_policy
+from sicontrol.training.policy import TrainedPolicy
+from sicontrol.training.run import load_policy, load_run_config
 
 FOLLOWING_GAP = 50.0  # m: an LV closer than this is being followed
 
 
-def residual_use(run: Path, scenario: str) -> dict[str, float]:
-    policy = load_policy(run)
+def reversals_per_minute(r: np.ndarray, decision_interval: float) -> float:
+    """Reversals of the residual per minute of driving, over slots: a decision whose change of r
+    has the opposite sign to the last nonzero change before it (r, (decisions, N), NaN once a
+    slot ended). A residual that alternates decision by decision (a period-2 cycle) reverses at
+    every decision: 60 / decision_interval per minute."""
+    count, minutes = 0, 0.0
+    for col in r.T:
+        d = np.diff(col[np.isfinite(col)])
+        d = d[np.abs(d) > 1e-9]
+        count += int((np.sign(d[1:]) != np.sign(d[:-1])).sum())
+        minutes += np.isfinite(col).sum() * decision_interval / 60.0
+    return count / minutes if minutes else float("nan")
+
+
+def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[str, float]:
+    policy = load_policy(run) if model is None else \
+        TrainedPolicy(run, load_run_config(run), model_path=model)
     if getattr(policy, "residual", None) is None:
         raise SystemExit(f"{run}: its algorithm file sets no residual")
     cases = load_cases(scenario).cases
@@ -41,9 +61,11 @@ def residual_use(run: Path, scenario: str) -> dict[str, float]:
     while not sim.all_done:
         running = ~sim.done
         loop.step(policy.actions(loop.observe()))
-        rs.append(loop.r[running])
-        following.append(sim.state.gap[running] < FOLLOWING_GAP)
-    r, f = np.concatenate(rs), np.concatenate(following)
+        rs.append(np.where(running, loop.r, np.nan))
+        following.append(np.where(running, sim.state.gap < FOLLOWING_GAP, False))
+    trace = np.array(rs)
+    alive = np.isfinite(trace)
+    r, f = trace[alive], np.array(following)[alive]
     span = policy.residual.span
     mine = summarize(rollout(cases, policy).trajectories, cases)
     base = summarize(rollout(cases, make_controller(policy.residual.base)).trajectories, cases)
@@ -53,7 +75,8 @@ def residual_use(run: Path, scenario: str) -> dict[str, float]:
             "mean |r|": float(np.abs(r).mean()), "p95 |r|": float(np.quantile(np.abs(r), 0.95)),
             "share |r| > span/2": float((np.abs(r) > span / 2).mean()),
             "mean r following": float(r[f].mean()) if f.any() else float("nan"),
-            "mean r free": float(r[~f].mean()) if (~f).any() else float("nan")}
+            "mean r free": float(r[~f].mean()) if (~f).any() else float("nan"),
+            "reversals of r per min": reversals_per_minute(trace, policy.decision_interval)}
 
 
 def main() -> None:
@@ -61,17 +84,20 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--scenarios", nargs="*",
                     default=["hard_brake", "signal_matrix", "pairs_test"])
+    ap.add_argument("--model", default=None, help=(
+        "a model file inside each run to drive instead of its model.zip, e.g. "
+        "checkpoints/model.zip (the last policy)"))
     args = ap.parse_args()
     cols = ["mean |r|", "p95 |r|", "share |r| > span/2", "mean r following", "mean r free",
-            "delay", "base delay", "jerk", "base jerk"]
+            "reversals of r per min", "delay", "base delay", "jerk", "base jerk"]
     units = {"share |r| > span/2": "", "delay": " (s)", "base delay": " (s)", "jerk": " (m/s³)",
-             "base jerk": " (m/s³)"}
+             "base jerk": " (m/s³)", "reversals of r per min": ""}
     header = " | ".join(c + units.get(c, " (m/s²)") for c in cols)
     print(f"| run | scenario | {header} |")
     print("|---|---|" + "---|" * len(cols))
     for run in args.runs:
         for scenario in args.scenarios:
-            u = residual_use(run, scenario)
+            u = residual_use(run, scenario, run / args.model if args.model else None)
             cells = " | ".join(f"{u[c]:.3f}" for c in cols)
             print(f"| {run.name} | {scenario} | {cells} |", flush=True)
 

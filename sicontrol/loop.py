@@ -62,6 +62,9 @@ class Residual(StrictModel):
         "'change': r' = clip(r + u x max_change, -span, span); 'target': r' = r + clip(u x span - "
         "r, -max_change, max_change), the residual asked for, reached at up to max_change per "
         "decision"))
+    observed: bool = Field(True, description=(
+        "add r / span to the observation (last); false: the policy sees the road only, not its "
+        "own correction"))
 
     @field_validator("base")
     @classmethod
@@ -124,7 +127,7 @@ class ObservationSpec(StrictModel):
 
 def observation_size(spec: ObservationSpec, residual: Residual | None = None) -> int:
     """Features per observation: the spec's, and the residual's with a residual action."""
-    return spec.size + int(residual is not None)
+    return spec.size + int(residual is not None and residual.observed)
 
 
 def observe(sim: Simulator, spec: ObservationSpec, extra: int = 0) -> np.ndarray:
@@ -283,7 +286,7 @@ class DecisionLoop:
         return self.observe()
 
     def observe(self) -> np.ndarray:
-        if self.residual is None:
+        if self.residual is None or not self.residual.observed:
             return observe(self.sim, self.observation)
         obs = observe(self.sim, self.observation, extra=1)
         obs[:, -1] = (self.r / self.residual.span).astype(np.float32)

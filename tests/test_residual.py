@@ -147,6 +147,19 @@ def test_the_residual_is_observed_and_a_reset_slot_starts_from_zero():
     assert env.reset(seed=1)[0][-1] == 0.0
 
 
+def test_an_unobserved_residual_leaves_the_observation_as_without_one():
+    # `observed: false`: the same features as the plain env, value for value, while the residual
+    # still acts (here +0.25 m/s^2 after one decision of u = 1 in 'change').
+    venv = SignalisedIntersectionVectorEnv(2, "hard_brake", decision_interval=0.4, max_change=0.25,
+                                           residual={"observed": False})
+    plain = SignalisedIntersectionVectorEnv(2, "hard_brake", decision_interval=0.4, max_change=0.25)
+    assert venv.single_observation_space.shape == plain.single_observation_space.shape
+    np.testing.assert_array_equal(venv.reset(seed=0)[0], plain.reset(seed=0)[0])
+    venv.step(np.ones((2, 1), dtype=np.float32))
+    assert venv.loop.r.tolist() == [0.25, 0.25]
+    assert venv.loop.observe().shape == plain.loop.observe().shape
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"residual": Residual()}, "needs max_change"),
     ({"residual": Residual(), "max_change": 0.25, "action_span": "effective"}, "'limits'"),
