@@ -11,7 +11,7 @@ for all cases).
 Observation (float32, each scaled to order 1): v / v_limit, dv / v_limit, gap / sensor_range,
 d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle,
 the last applied acceleration / max|a| and log(1 + d_tl) / log(1 + sensor_range), and, with a
-residual action, the residual / its span, last. With no LV in sensor range the gap reads the range
+residual action, the residual / its span, last (unless `observed: false`). With no LV in sensor range the gap reads the range
 and dv = 0; with no signal, or once the FV is past the stop line, d_tl reads the range and the
 light is all zeros.
 """
@@ -247,7 +247,8 @@ class DecisionLoop:
     the one the agent observes (docs/model.md says why not from its last command); with
     `action_span='effective'` those changes span only the ones that take effect (`change_span`).
     With a `residual` (normalised actions only) the action changes a bounded residual on a
-    car-following law instead (`Residual`); the loop keeps each slot's residual and observes it.
+    car-following law instead (`Residual`); the loop keeps each slot's residual and observes it
+    (unless `observed: false`).
     `normalised=False` takes accelerations in m/s^2 (classical controllers, the human replay).
     """
 
@@ -303,7 +304,9 @@ class DecisionLoop:
             u = np.minimum(np.maximum(u, -1.0), 1.0)
             span, m = self.residual.span, self.max_change
             if self.residual.action == "target":
-                return self.r + np.minimum(np.maximum(u * span - self.r, -m), m)
+                # The outer clip only removes a rounding ulp (possible with m > span / 2).
+                r = self.r + np.minimum(np.maximum(u * span - self.r, -m), m)
+                return np.minimum(np.maximum(r, -span), span)
             return np.minimum(np.maximum(self.r + u * m, -span), span)
         if self.max_change is None:
             return action_to_accel(u, c.a_min, c.a_max)

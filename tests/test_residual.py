@@ -86,6 +86,21 @@ def test_a_target_residual_moves_toward_u_times_span_by_at_most_max_change():
         loop.step(np.full(sim.n, -0.5))
         seen.append(loop.r[0])
     assert seen == pytest.approx([-0.25, -0.5, -0.5, -0.5])
+    # span 0.5, max_change 0.25: u = 0.8 asks for 0.4 (not 0.8); with max_change above span / 2
+    # (0.3, 0.5 here) the residual still never leaves [-span, span], by any rounding
+    sim = _sim(cases * 4)
+    half = DecisionLoop(sim, None, 0.4, 0.25, residual=Residual(span=0.5, action="target"))
+    half.reset()
+    half.r = np.array([0.3, 0.3, -0.1, 0.0])
+    assert half.accelerations(np.array([0.8, 1.0, -1.0, -0.3])) == pytest.approx(
+        [0.4, 0.5, -0.35, -0.15])
+    rng = np.random.default_rng(0)
+    wide = DecisionLoop(_sim(cases * 64), None, 0.4, 0.5, residual=Residual(span=0.3,
+                                                                          action="target"))
+    wide.reset()
+    for _ in range(50):
+        wide.r = wide.accelerations(rng.uniform(-1.2, 1.2, 64))
+        assert np.abs(wide.r).max() <= 0.3
 
 
 def test_the_residual_is_added_to_the_base_law_on_every_physics_step_of_the_hold():

@@ -77,7 +77,12 @@ def test_a_users_validation_scenarios_are_held_to_the_bars_selection_bars_names(
     assert held.failed == 3 and f"{sm}: {CROSSES}" in held.failures
     assert held.uncrossed == pytest.approx(0.5 * 6)  # 6 checks on a signal-matrix variant
     assert pace_bars(names, bare_idm=metrics) == {}
-    assert pace_bars(names, bare_idm=metrics, bars_of=bars_of) == {sm: 12.0}
+    paced = pace_bars(names, bare_idm=metrics, bars_of=bars_of)
+    assert paced == {sm: 12.0}
+    # held to that bar: 12.0 s is within 10 % of itself; 13.3 s is not
+    assert validation_score(metrics, names, comfort, paced, bars_of).failed == 3
+    slow = metrics | {f"{sm}/mean_delay_s": 13.3}
+    assert validation_score(slow, names, comfort, paced, bars_of).failed == 4
 
 
 def test_model_selection_takes_comfort_bars_where_selection_bars_says(tmp_path):
@@ -91,6 +96,41 @@ def test_model_selection_takes_comfort_bars_where_selection_bars_says(tmp_path):
             update={"scenarios": [path], "bars": bars})})
     assert ModelSelection(tmp_path, selecting({path: "hard_brake"})).comfort_names == [path]
     assert ModelSelection(tmp_path, selecting({})).comfort_names == []
+
+
+def test_model_selection_scores_with_the_bars_selection_bars_names(tmp_path, monkeypatch):
+    """The wiring: a run's `selection.bars` reaches the comfort bar, the pace bars and the score.
+    The figures are fixed (bare IDM: 0.1 m/s^3 and 10 s; the policy: a 1 m gap, 0.3 m/s^3, half
+    the cases crossed, 12 s), so the failed checks are known by hand."""
+    import sicontrol.experiments.competence as C
+    import sicontrol.training.policy as P
+    from sicontrol.experiments.competence import CROSSES, PACE_CHECK
+    from sicontrol.training.config import load_algo_config
+
+    hb, sm = "/data/my_brake.yaml", "/data/my_matrix.yaml"
+    base = {"cases": 1, "collisions": 0, "red_violations": 0, "shield_pct": 0.0, "max_decel": 3.0,
+            "max_accel": 1.0, "rms_jerk_10hz": 0.5, "max_speed": 11.0, "over_limit_pct": 0.0}
+
+    def figures(policy: bool) -> dict:
+        f_hb = base | {"min_gap": 1.0 if policy else 3.0, "mean_abs_jerk": 0.3 if policy else 0.1}
+        f_sm = base | {"min_gap": 50.0, "mean_abs_jerk": 0.1, "max_stop_distance": 2.0,
+                       "crossed_pct": 50.0 if policy else 100.0,
+                       "mean_delay_s": 12.0 if policy else 10.0}
+        return {f"{hb}/{k}": v for k, v in f_hb.items()} | {f"{sm}/{k}": v for k, v in f_sm.items()}
+
+    class FakePolicy:
+        def __init__(self, *args, **kwargs):
+            pass
+    monkeypatch.setattr(P, "TrainedPolicy", FakePolicy)
+    monkeypatch.setattr(C, "measure", lambda driver, names: figures(isinstance(driver, FakePolicy)))
+    config = load_algo_config("ddpg")
+    sel = config.selection.model_copy(update={"scenarios": [hb, sm], "pace": True,
+                                              "bars": {hb: "hard_brake", sm: "signal_matrix"}})
+    score = ModelSelection(tmp_path, config.model_copy(update={"selection": sel}))._measure(
+        tmp_path / "model.zip")
+    assert set(score.failures) == {f"{hb}: min gap >= 1.5 m", f"{hb}: smoother than bare IDM",
+                                   f"{sm}: {CROSSES}", f"{sm}: {PACE_CHECK}"}  # 12 > 11 s
+    assert score.uncrossed == pytest.approx(0.5 * 7)  # 7 checks with the pace
 
 
 def test_a_policy_that_stands_still_does_not_beat_one_that_drives():

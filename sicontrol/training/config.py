@@ -101,22 +101,25 @@ class Selection(StrictModel):
         "delay at most competence.PACE = 10 % above bare IDM's): a failed check like any other"))
     bars: dict[str, str] = Field(default_factory=dict, description=(
         "the test scenario (hard_brake, signal_matrix, ou_leader or pairs_test) whose bars each "
-        "of your own validation scenarios is held to, as {scenario: test scenario}: hard_brake's "
-        "add the gap, the limits and the comfort bar, signal_matrix's that every case crosses "
-        "(and the pace); the shipped validation scenarios are held to the ones they vary"))
+        "of your own validation scenarios is held to, as {scenario: test scenario}, each key as "
+        "written in scenarios: hard_brake's add the gap, the limits and the comfort bar, "
+        "signal_matrix's that every case crosses (and the pace; only with a signal); the "
+        "shipped validation scenarios are held to the ones they vary"))
 
     @field_validator("bars")
     @classmethod
     def _bars(cls, bars: dict[str, str], info: ValidationInfo) -> dict[str, str]:
         from sicontrol.experiments.competence import TEST_SCENARIOS
 
-        scenarios = info.data.get("scenarios", [])
+        if "scenarios" not in info.data:  # refused itself: one error, not two
+            return bars
+        scenarios = info.data["scenarios"]
         for name, test in bars.items():
             if name not in scenarios:
                 raise ValueError(f"'{name}' is not one of selection.scenarios "
                                  f"({', '.join(scenarios)})")
             if test not in TEST_SCENARIOS:
-                raise ValueError(f"{name}: '{test}' is not a test scenario; expected one of "
+                raise ValueError(f"'{name}': '{test}' is not a test scenario; expected one of "
                                  f"{', '.join(TEST_SCENARIOS)}")
         return bars
 
