@@ -7,7 +7,7 @@ A controller is named on the CLI by a spec, `NAME` or `NAME:key=value,key=value`
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from typing import Annotated, Protocol
 
 import numpy as np
 from pydantic import Field, ValidationError
@@ -32,19 +32,24 @@ class Controller(Protocol):
     def act(self, state: Snapshot) -> np.ndarray: ...
 
 
+# IDM's parameters in physical ranges (IDM's own and GLOSA's), so that `idm:s0=1e12` (a typo,
+# or a residual base) is refused rather than simulated.
+Speed = Annotated[float, Field(gt=0, le=70, allow_inf_nan=False)]  # m/s
+Headway = Annotated[float, Field(ge=0, le=5, allow_inf_nan=False)]  # s
+Gap = Annotated[float, Field(ge=0, le=50, allow_inf_nan=False)]  # m
+Accel = Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]  # m/s^2, positive
+Exponent = Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)]
+
+
 class IDMParams(StrictModel):
     """Intelligent Driver Model (Treiber et al. 2000)."""
 
-    # Bounds as GLOSA's IDM parameters: physical ranges, so that `idm:s0=1e12` (a typo, or a
-    # residual base) is refused rather than simulated.
-    v0: float = Field(15.0, gt=0, le=70, allow_inf_nan=False, description="desired speed (m/s)")
-    T: float = Field(1.5, ge=0, le=5, allow_inf_nan=False, description="safe time headway (s)")
-    s0: float = Field(2.0, ge=0, le=50, allow_inf_nan=False, description="standstill gap (m)")
-    a_max: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
-                         description="maximum acceleration (m/s^2)")
-    b: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
-                     description="comfortable deceleration (m/s^2)")
-    delta: float = Field(4.0, gt=0, le=10, allow_inf_nan=False, description="free-road exponent")
+    v0: Speed = Field(15.0, description="desired speed (m/s)")
+    T: Headway = Field(1.5, description="safe time headway (s)")
+    s0: Gap = Field(2.0, description="standstill gap (m)")
+    a_max: Accel = Field(2.0, description="maximum acceleration (m/s^2)")
+    b: Accel = Field(2.0, description="comfortable deceleration (m/s^2)")
+    delta: Exponent = Field(4.0, description="free-road exponent")
 
 
 def idm_acceleration(v: np.ndarray, gap: np.ndarray, v_leader: np.ndarray, p: IDMParams
@@ -211,15 +216,12 @@ class GLOSAParams(StrictModel):
                                 description="advise within this distance of the line (m); "
                                             "default: the signal's influence distance")
     cycles: int = Field(3, ge=1, le=10, description="green windows looked for in this many cycles")
-    v0: float = Field(15.0, gt=0, le=70, allow_inf_nan=False,
-                      description="IDM desired speed (m/s), at most the case's v_limit")
-    T: float = Field(1.5, ge=0, le=5, allow_inf_nan=False, description="IDM time headway (s)")
-    s0: float = Field(2.0, ge=0, le=50, allow_inf_nan=False, description="IDM standstill gap (m)")
-    a_max: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
-                         description="IDM maximum acceleration, also the advisory's (m/s^2)")
-    b_idm: float = Field(2.0, gt=0, le=10, allow_inf_nan=False,
-                         description="IDM comfortable deceleration (m/s^2)")
-    delta: float = Field(4.0, gt=0, le=10, allow_inf_nan=False, description="IDM free-road exponent")
+    v0: Speed = Field(15.0, description="IDM desired speed (m/s), at most the case's v_limit")
+    T: Headway = Field(1.5, description="IDM time headway (s)")
+    s0: Gap = Field(2.0, description="IDM standstill gap (m)")
+    a_max: Accel = Field(2.0, description="IDM maximum acceleration, also the advisory's (m/s^2)")
+    b_idm: Accel = Field(2.0, description="IDM comfortable deceleration (m/s^2)")
+    delta: Exponent = Field(4.0, description="IDM free-road exponent")
 
     @property
     def idm(self) -> IDMParams:
