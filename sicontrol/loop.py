@@ -11,9 +11,9 @@ for all cases).
 Observation (float32, each scaled to order 1): v / v_limit, dv / v_limit, gap / sensor_range,
 d_tl / sensor_range, light one-hot (green, amber, red), then optionally SPaT time left / cycle,
 the last applied acceleration / max|a| and log(1 + d_tl) / log(1 + sensor_range), and, with a
-residual action, the residual / its span, last (unless `observed: false`). With no LV in sensor range the gap reads the range
-and dv = 0; with no signal, or once the FV is past the stop line, d_tl reads the range and the
-light is all zeros.
+residual action, the residual / its span, last (unless `observed: false`). With no LV in sensor
+range the gap reads the range and dv = 0; with no signal, or once the FV is past the stop line,
+d_tl reads the range and the light is all zeros.
 """
 
 from __future__ import annotations
