@@ -9,7 +9,9 @@ delay per case (`delay_s` of summary.csv, s) of the policy and of its base contr
 the mean |jerk| (m/s^3) of both. A policy that kept r near 0 drives as its base law; what it uses
 is what it learned, and a residual held below 0 buys smoothness with time.
 
-The residual's reversals per minute (a change of r against the sign of the last one) show a
+With `action: target`, the share of decisions whose request is clipped (|u x span - r| above
+max_change): there every larger request has the same effect, so the critic gives the actor no
+gradient (docs/model.md, "Residual action"). The residual's reversals per minute (a change of r against the sign of the last one) show a
 policy that alternates r decision by decision: 150 per minute at 0.4 s decisions.
 
 Run:  .venv/bin/python benchmarks/residual_use.py RUN [RUN ...]
@@ -57,11 +59,13 @@ def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[st
     cases = load_cases(scenario).cases
     sim = Simulator(cases)
     loop = make_loop(sim, policy, None)
-    rs, following = [], []
+    rs, following, clipped = [], [], []
     while not sim.all_done:
         running = ~sim.done
-        loop.step(policy.actions(loop.observe()))
+        u, before = policy.actions(loop.observe()).reshape(-1), loop.r.copy()
+        loop.step(u)
         rs.append(np.where(running, loop.r, np.nan))
+        clipped.append(np.abs(u * policy.residual.span - before)[running] > loop.max_change)
         following.append(np.where(running, sim.state.gap < FOLLOWING_GAP, False))
     trace = np.array(rs)
     alive = np.isfinite(trace)
@@ -76,7 +80,9 @@ def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[st
             "share |r| > span/2": float((np.abs(r) > span / 2).mean()),
             "mean r following": float(r[f].mean()) if f.any() else float("nan"),
             "mean r free": float(r[~f].mean()) if (~f).any() else float("nan"),
-            "reversals of r per min": reversals_per_minute(trace, policy.decision_interval)}
+            "reversals of r per min": reversals_per_minute(trace, policy.decision_interval),
+            "share clipped": float(np.concatenate(clipped).mean())
+            if policy.residual.action == "target" else float("nan")}
 
 
 def main() -> None:
@@ -89,9 +95,9 @@ def main() -> None:
         "checkpoints/model.zip (the last policy)"))
     args = ap.parse_args()
     cols = ["mean |r|", "p95 |r|", "share |r| > span/2", "mean r following", "mean r free",
-            "reversals of r per min", "delay", "base delay", "jerk", "base jerk"]
+            "reversals of r per min", "share clipped", "delay", "base delay", "jerk", "base jerk"]
     units = {"share |r| > span/2": "", "delay": " (s)", "base delay": " (s)", "jerk": " (m/s³)",
-             "base jerk": " (m/s³)", "reversals of r per min": ""}
+             "base jerk": " (m/s³)", "reversals of r per min": "", "share clipped": ""}
     header = " | ".join(c + units.get(c, " (m/s²)") for c in cols)
     print(f"| run | scenario | {header} |")
     print("|---|---|" + "---|" * len(cols))

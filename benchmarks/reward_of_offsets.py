@@ -6,15 +6,19 @@ what the agent was asked for; if lower, it is a failure to learn. Each controlle
 case of the scenario (the training mix by default) under the shield, as `sictl eval` does, with
 the rewards file summed per physics step as in training; printed per controller: the mean return
 per case, the mean delay (s, over the cases that cross), the share that crosses and the mean
-|jerk| (m/s^3), and each term's mean return.
+|jerk| (m/s^3), and each term's mean return. `--policy RUN[:MODEL]` adds a trained policy (the
+run's model.zip, or MODEL, a file in the run such as candidates/3750.zip): whether what it
+learned scores above its base law is the question a residual asks.
 
 Run:  .venv/bin/python benchmarks/reward_of_offsets.py [--scenario training]
                                                        [--rewards rewards_learning.yaml]
+                                                       [--policy RUN[:MODEL] ...]
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from sicontrol.controllers import make_controller
 from sicontrol.experiments.competence import TUNED_IDM
@@ -23,6 +27,8 @@ from sicontrol.rewards import CompositeReward
 from sicontrol.rewards.registry import load_rewards
 from sicontrol.rollout import rollout
 from sicontrol.scenario import load_cases
+from sicontrol.training.policy import TrainedPolicy
+from sicontrol.training.run import load_run_config
 
 OFFSETS = (-1.0, -0.5, -0.25, 0.25)  # m/s^2 added to IDM's acceleration every physics step
 
@@ -47,11 +53,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenario", default="training")
     ap.add_argument("--rewards", default="rewards_learning.yaml")
+    ap.add_argument("--policy", action="append", default=[], metavar="RUN[:MODEL]")
     args = ap.parse_args()
     cases = load_cases(args.scenario).cases
     rewards = load_rewards(args.rewards)
     drivers = [make_controller("idm"), make_controller(TUNED_IDM)]
     drivers += [Offset(make_controller("idm"), c) for c in OFFSETS]
+    for spec in args.policy:
+        name, _, model = spec.partition(":")
+        run = Path(name)
+        policy = TrainedPolicy(run, load_run_config(run), model_path=run / model if model else None)
+        policy.name = f"{run.name}:{model}" if model else run.name
+        drivers.append(policy)
     print(f"{args.scenario}, {len(cases)} cases, {args.rewards}")
     print("| controller | mean return | mean delay (s) | crossed % | mean \\|jerk\\| (m/s³) | terms |")
     print("|---|---|---|---|---|---|")

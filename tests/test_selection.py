@@ -234,6 +234,21 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
                           ckpt.predict(obs, deterministic=True)[0])
 
 
+def test_trained_only_skips_the_untrained_actor(cli, tmp_path):
+    """`trained_only` with learning_starts 199 and every 100: SB3 takes its first gradient step
+    after the 200th decision's callback (once num_timesteps > learning_starts), so the policy at
+    100 and 200 is the initial actor and is not evaluated; 300 and 400 are."""
+    cfg = tmp_path / "trained.yaml"
+    cfg.write_text(SMALL.format(algo="ddpg", steps=400, extra=EXTRA["ddpg"])
+                   .replace("learning_starts: 50", "learning_starts: 199")
+                   + "selection: {every: 100, trained_only: true, "
+                     "scenarios: [validation/hard_brake_validation]}\n")
+    assert train(cli, tmp_path, cfg, "run").returncode == 0
+    run = tmp_path / "runs" / "run"
+    assert pd.read_csv(run / "validation.csv")["timesteps"].tolist() == [300, 400]
+    assert json.loads((run / "best" / "state.json").read_text())["num_timesteps"] in (300, 400)
+
+
 def test_keep_all_keeps_every_evaluated_policy(cli, tmp_path):
     """`keep_all`: a file per validation row, named by its decisions; the kept one is byte for byte
     best/model.zip, and each file is the policy its row scored (re-evaluated: the same F and J)."""

@@ -140,7 +140,10 @@ class ModelSelection(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.every:
-            self.evaluate()
+            if not self.config.selection.trained_only or self.model._n_updates > 0:
+                self.evaluate()
+            else:  # an untrained actor: skip this grid point
+                self.last = self.num_timesteps // self.every * self.every
         return True
 
     def _bars(self) -> dict[str, float]:
