@@ -4,7 +4,9 @@ algo: ddpg
 description: >
   Paper DDPG (actor lr 1e-3, critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers
   of 30, Gaussian exploration of variance 3 (m/s^2)^2 decaying by 0.0005 per decision) with
-  tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards, acting on a correction of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
+  tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards,
+  acting on a correction of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each
+  decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4

@@ -5,7 +5,9 @@ description: >
   Paper SAC (actor lr 1e-3, critic lr 2e-3, gamma 0.99, automatic temperature with target entropy -2,
   initial temperature read as ln(alpha) = -2, temperature lr 1e-3, buffer 300 000) with 2 hidden layers
   of 64 and batch 256 (paper: 5 of 128, batch 512, about 77 decisions/s here, too slow for 15
-  minutes), tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards, acting on a correction of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
+  minutes), tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning
+  rewards, acting on a correction of at most 0.5 m/s^2 to the tuned IDM's acceleration, set
+  directly each decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4

@@ -2,10 +2,11 @@
 # updates and target policy smoothing at their defaults.
 algo: td3
 description: >
-  TD3 with the DDPG settings of algos/ddpg.yaml (paper Table 2 where it applies): actor lr 1e-3,
-  critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying Gaussian
-  exploration; tau 0.005, decisions every 0.4 s, learning rewards, acting on a bounded
-  correction to the tuned IDM's acceleration (residual, idm:T=2,a_max=1.5,b=3).
+  TD3 with the DDPG settings of algos/ddpg-direct.yaml (paper Table 2 where it applies): actor lr
+  1e-3, critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying
+  Gaussian exploration; tau 0.005, decisions every 0.4 s, learning rewards, acting on a correction
+  of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each decision (residual,
+  idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4

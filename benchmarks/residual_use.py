@@ -11,8 +11,9 @@ is what it learned, and a residual held below 0 buys smoothness with time.
 
 With `action: target`, the share of decisions whose request is clipped (|u x span - r| above
 max_change): there every larger request has the same effect, so the critic gives the actor no
-gradient (docs/model.md, "Residual action"). The residual's reversals per minute (a change of r against the sign of the last one) show a
-policy that alternates r decision by decision: 150 per minute at 0.4 s decisions.
+gradient (docs/model.md, "Residual action"). The residual's reversals per minute (a change of r
+against the sign of the last one) show a policy that alternates r decision by decision: 150 per
+minute at 0.4 s decisions.
 
 Run:  .venv/bin/python benchmarks/residual_use.py RUN [RUN ...]
                                                   [--scenarios hard_brake signal_matrix pairs_test]
@@ -31,8 +32,7 @@ from sicontrol.metrics import summarize
 from sicontrol.rollout import make_loop, rollout
 from sicontrol.scenario import load_cases
 from sicontrol.simulator import Simulator
-from sicontrol.training.policy import TrainedPolicy
-from sicontrol.training.run import load_policy, load_run_config
+from sicontrol.training.run import load_policy
 
 FOLLOWING_GAP = 50.0  # m: an LV closer than this is being followed
 
@@ -52,8 +52,7 @@ def reversals_per_minute(r: np.ndarray, decision_interval: float) -> float:
 
 
 def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[str, float]:
-    policy = load_policy(run) if model is None else \
-        TrainedPolicy(run, load_run_config(run), model_path=model)
+    policy = load_policy(run, model)
     if getattr(policy, "residual", None) is None:
         raise SystemExit(f"{run}: its algorithm file sets no residual")
     cases = load_cases(scenario).cases

@@ -27,8 +27,7 @@ from sicontrol.rewards import CompositeReward
 from sicontrol.rewards.registry import load_rewards
 from sicontrol.rollout import rollout
 from sicontrol.scenario import load_cases
-from sicontrol.training.policy import TrainedPolicy
-from sicontrol.training.run import load_run_config
+from sicontrol.training.run import load_policy
 
 OFFSETS = (-1.0, -0.5, -0.25, 0.25)  # m/s^2 added to IDM's acceleration every physics step
 
@@ -62,7 +61,7 @@ def main() -> None:
     for spec in args.policy:
         name, _, model = spec.partition(":")
         run = Path(name)
-        policy = TrainedPolicy(run, load_run_config(run), model_path=run / model if model else None)
+        policy = load_policy(run, run / model if model else None)
         policy.name = f"{run.name}:{model}" if model else run.name
         drivers.append(policy)
     print(f"{args.scenario}, {len(cases)} cases, {args.rewards}")

@@ -234,19 +234,23 @@ def test_best_validation_policy_becomes_model_zip(cli, tmp_path):
                           ckpt.predict(obs, deterministic=True)[0])
 
 
-def test_trained_only_skips_the_untrained_actor(cli, tmp_path):
-    """`trained_only` with learning_starts 199 and every 100: SB3 takes its first gradient step
-    after the 200th decision's callback (once num_timesteps > learning_starts), so the policy at
-    100 and 200 is the initial actor and is not evaluated; 300 and 400 are."""
+@pytest.mark.parametrize("algo, learning_starts, evaluated", [
+    ("ddpg", 199, [300, 400]), ("ddpg", 198, [200, 300, 400]), ("td3", 198, [300, 400])])
+def test_trained_only_skips_the_untrained_actor(cli, tmp_path, algo, learning_starts, evaluated):
+    """`trained_only`, every 100: SB3 takes a gradient step after each decision's callback once
+    num_timesteps > learning_starts, so at the callback of decision 200 the actor has had
+    200 - 1 - learning_starts of them: none with 199, one with 198. TD3 updates its actor at
+    every second step only (policy_delay 2), so with 198 its actor at 200 is still the initial
+    one. The initial actor is not evaluated."""
     cfg = tmp_path / "trained.yaml"
-    cfg.write_text(SMALL.format(algo="ddpg", steps=400, extra=EXTRA["ddpg"])
-                   .replace("learning_starts: 50", "learning_starts: 199")
+    cfg.write_text(SMALL.format(algo=algo, steps=400, extra=EXTRA[algo])
+                   .replace("learning_starts: 50", f"learning_starts: {learning_starts}")
                    + "selection: {every: 100, trained_only: true, "
                      "scenarios: [validation/hard_brake_validation]}\n")
     assert train(cli, tmp_path, cfg, "run").returncode == 0
     run = tmp_path / "runs" / "run"
-    assert pd.read_csv(run / "validation.csv")["timesteps"].tolist() == [300, 400]
-    assert json.loads((run / "best" / "state.json").read_text())["num_timesteps"] in (300, 400)
+    assert pd.read_csv(run / "validation.csv")["timesteps"].tolist() == evaluated
+    assert json.loads((run / "best" / "state.json").read_text())["num_timesteps"] in evaluated
 
 
 def test_keep_all_keeps_every_evaluated_policy(cli, tmp_path):
@@ -275,6 +279,14 @@ def test_keep_all_keeps_every_evaluated_policy(cli, tmp_path):
     obs = np.random.default_rng(1).uniform(-1, 1, (7, 9)).astype(np.float32)
     acts = [TrainedPolicy(run, load_run_config(run), model_path=p).actions(obs) for p in files]
     assert not np.array_equal(acts[0], acts[-1])  # three policies, not one file thrice
+    # load_policy drives any of them, and names a file that is not there
+    from sicontrol.inputs import InputError
+    from sicontrol.training.run import load_policy
+
+    assert np.array_equal(load_policy(run, files[0]).actions(obs), acts[0])
+    with pytest.raises(InputError, match="no such model file") as err:
+        load_policy(run, run / "candidates" / "150.zip")
+    assert "150.zip" in str(err.value)
 
 
 def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp_path):

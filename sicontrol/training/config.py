@@ -100,9 +100,10 @@ class Selection(StrictModel):
         "also hold the validation scenarios whose every case must cross to the pace bar (a mean "
         "delay at most competence.PACE = 10 % above bare IDM's): a failed check like any other"))
     trained_only: bool = Field(False, description=(
-        "evaluate only policies that have taken a gradient step (after learning_starts "
-        "decisions), so that the kept policy is a trained one: before it the actor is its random "
-        "initialisation, which on a residual action drives as the base law"))
+        "evaluate only policies whose actor has taken a gradient step (after learning_starts "
+        "decisions), so that the kept policy is a trained one unless training ends first (the "
+        "end is always evaluated): before it the actor is its random initialisation, which on "
+        "a residual action drives as the base law"))
     bars: dict[str, str] = Field(default_factory=dict, description=(
         "the test scenario (hard_brake, signal_matrix, ou_leader or pairs_test) whose bars each "
         "of your own validation scenarios is held to, as {scenario: test scenario}, each key as "

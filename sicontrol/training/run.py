@@ -444,13 +444,16 @@ def resume(run_dir: Path, show_progress: bool = True,
         return _run(model, config, run_dir, show_progress, interrupt, state, max_episodes)
 
 
-def load_policy(run_dir: Path):
-    """A run's trained policy (model.zip, else its checkpoint's) as a controller; a missing,
-    truncated or corrupt model or config.yaml is an InputError naming it."""
+def load_policy(run_dir: Path, model: Path | None = None):
+    """A run's trained policy (model.zip, else its checkpoint's; or `model`, another of its files
+    such as candidates/3750.zip) as a controller; a missing, truncated or corrupt model or
+    config.yaml is an InputError naming it."""
     from sicontrol.training.policy import TrainedPolicy, model_file
 
     config = load_run_config(run_dir)
-    path = model_file(Path(run_dir))
+    path = model_file(Path(run_dir)) if model is None else Path(model)
+    if not path.is_file():
+        raise InputError("no such model file", file=path)
     try:
         with zipfile.ZipFile(path) as z:
             bad = z.testzip()

@@ -125,8 +125,12 @@ class ModelSelection(BaseCallback):
         # Evaluations on a fixed grid of decisions (every, 2 every, ...), so that a resumed run
         # evaluates where the uninterrupted one did; rows a killed run logged after the checkpoint
         # it resumes from are dropped (they are evaluated again, identically).
-        self.last = self.num_timesteps // self.every * self.every
+        self._mark()
         self._drop_rows_after(self.num_timesteps)
+
+    def _mark(self) -> None:
+        """Record the grid point (a multiple of every) this decision count falls in."""
+        self.last = self.num_timesteps // self.every * self.every
 
     def _drop_rows_after(self, timesteps: int) -> None:
         path = self.run_dir / LOG
@@ -140,10 +144,13 @@ class ModelSelection(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.every:
-            if not self.config.selection.trained_only or self.model._n_updates > 0:
+            # TD3 (and DDPG, TD3 with a delay of 1) first updates the actor at its policy_delay-th
+            # gradient step; SAC at its first.
+            if not self.config.selection.trained_only or \
+                    self.model._n_updates >= getattr(self.model, "policy_delay", 1):
                 self.evaluate()
             else:  # an untrained actor: skip this grid point
-                self.last = self.num_timesteps // self.every * self.every
+                self._mark()
         return True
 
     def _bars(self) -> dict[str, float]:
@@ -171,7 +178,7 @@ class ModelSelection(BaseCallback):
 
     def evaluate(self) -> ValidationScore:
         """Evaluate the current policy; keep it if it beats the best so far."""
-        self.last = self.num_timesteps // self.every * self.every
+        self._mark()
         self.evaluated_at = self.num_timesteps
         candidate = self.run_dir / CANDIDATE
         atomic_write(candidate, lambda p: self.model.save(p))
