@@ -6,7 +6,8 @@ description: >
   of 30, Gaussian exploration of variance 3 (m/s^2)^2 decaying by 0.0005 per decision) with
   tau 0.005 (paper 0.001) and decisions every 0.4 s (paper 0.04 s), on the learning rewards,
   acting on a correction of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each
-  decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
+  decision (residual, idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals"), with a pre-tanh
+  penalty of 0.1 on the actor (docs/training.md "Saturated actors").
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
@@ -45,4 +46,9 @@ noise:
   initial_variance: 3.0
   decay: 0.0005
   min_variance: 0.01
+# The actor's output before its tanh squash costs 0.1 x its square: without it 7 of grid 32's 10
+# actors sat at the bound of the residual (|u| > 0.95 on at least 99.8 % of hard_brake's
+# decisions), where tanh' ~ 0 and the critic's gradient no longer moves them, and 3 runs failed a
+# bar; with it (grid 35) 10 of 10 are competent (docs/training.md "Saturated actors").
+pre_tanh_penalty: 0.1
 sb3: {}

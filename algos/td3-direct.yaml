@@ -6,7 +6,8 @@ description: >
   1e-3, critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying
   Gaussian exploration; tau 0.005, decisions every 0.4 s, learning rewards, acting on a correction
   of at most 0.5 m/s^2 to the tuned IDM's acceleration, set directly each decision (residual,
-  idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals").
+  idm:T=2,a_max=1.5,b=3; docs/training.md "Direct residuals"), with a pre-tanh penalty of 0.1 on the
+  actor (docs/training.md "Saturated actors").
 scenario: training
 rewards: rewards_learning.yaml
 decision_interval: 0.4
@@ -45,4 +46,9 @@ noise:
   initial_variance: 3.0
   decay: 0.0005
   min_variance: 0.01
+# The actor's output before its tanh squash costs 0.1 x its square: without it 5 of grid 32's 10
+# actors sat at the bound of the residual (|u| > 0.95 on 93-100 % of hard_brake's decisions),
+# where tanh' ~ 0 and the critic's gradient no longer moves them, and 3 runs failed a bar; with it
+# (grid 36) none does and 9 of 10 are competent (docs/training.md "Saturated actors").
+pre_tanh_penalty: 0.1
 sb3: {policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5}

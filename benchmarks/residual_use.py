@@ -13,7 +13,8 @@ With `action: target`, the share of decisions whose request is clipped (|u x spa
 max_change): there every larger request has the same effect, so the critic gives the actor no
 gradient (docs/model.md, "Residual action"). The residual's reversals per minute (a change of r
 against the sign of the last one) show a policy that alternates r decision by decision: 150 per
-minute at 0.4 s decisions.
+minute at 0.4 s decisions. The share of decisions with the actor's output |u| above 0.95, at the
+bound of tanh, shows a saturated actor (docs/training.md, "Saturated actors").
 
 Run:  .venv/bin/python benchmarks/residual_use.py RUN [RUN ...]
                                                   [--scenarios hard_brake signal_matrix pairs_test]
@@ -35,6 +36,7 @@ from sicontrol.simulator import Simulator
 from sicontrol.training.run import load_policy
 
 FOLLOWING_GAP = 50.0  # m: an LV closer than this is being followed
+SATURATED = 0.95  # |u| above this: tanh' < 0.1, the actor at its bound
 
 
 def reversals_per_minute(r: np.ndarray, decision_interval: float) -> float:
@@ -58,13 +60,14 @@ def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[st
     cases = load_cases(scenario).cases
     sim = Simulator(cases)
     loop = make_loop(sim, policy, None)
-    rs, following, clipped = [], [], []
+    rs, following, clipped, at_bound = [], [], [], []
     while not sim.all_done:
         running = ~sim.done
         u, before = policy.actions(loop.observe()).reshape(-1), loop.r.copy()
         loop.step(u)
         rs.append(np.where(running, loop.r, np.nan))
         clipped.append(np.abs(u * policy.residual.span - before)[running] > loop.max_change)
+        at_bound.append(np.abs(u[running]) > SATURATED)
         following.append(np.where(running, sim.state.gap < FOLLOWING_GAP, False))
     trace = np.array(rs)
     alive = np.isfinite(trace)
@@ -81,7 +84,8 @@ def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[st
             "mean r free": float(r[~f].mean()) if (~f).any() else float("nan"),
             "reversals of r per min": reversals_per_minute(trace, policy.decision_interval),
             "share clipped": float(np.concatenate(clipped).mean())
-            if policy.residual.action == "target" else float("nan")}
+            if policy.residual.action == "target" else float("nan"),
+            "share |u| > 0.95": float(np.concatenate(at_bound).mean())}
 
 
 def main() -> None:
@@ -94,9 +98,10 @@ def main() -> None:
         "checkpoints/model.zip (the last policy)"))
     args = ap.parse_args()
     cols = ["mean |r|", "p95 |r|", "share |r| > span/2", "mean r following", "mean r free",
-            "reversals of r per min", "share clipped", "delay", "base delay", "jerk", "base jerk"]
+            "reversals of r per min", "share clipped", "share |u| > 0.95", "delay", "base delay", "jerk", "base jerk"]
     units = {"share |r| > span/2": "", "delay": " (s)", "base delay": " (s)", "jerk": " (m/s³)",
-             "base jerk": " (m/s³)", "reversals of r per min": "", "share clipped": ""}
+             "base jerk": " (m/s³)", "reversals of r per min": "", "share clipped": "",
+             "share |u| > 0.95": ""}
     header = " | ".join(c + units.get(c, " (m/s²)") for c in cols)
     print(f"| run | scenario | {header} |")
     print("|---|---|" + "---|" * len(cols))

@@ -199,6 +199,9 @@ def test_same_seed_same_results(cli, tmp_path):
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: .inf}", "smoothness.temporal"),
     (EXTRA["ddpg"] + "\nsmoothness: {spatial: 1, spatial_sd: 0}", "smoothness.spatial_sd"),
     (EXTRA["ddpg"] + "\nsmoothness: {temporal: 1}\nsb3: {n_steps: 3}", "smoothness.temporal"),
+    (EXTRA["ddpg"] + "\npre_tanh_penalty: -0.01", "pre_tanh_penalty"),
+    (EXTRA["ddpg"] + "\npre_tanh_penalty: .nan", "pre_tanh_penalty"),
+    (EXTRA["ddpg"] + "\nsb3: {pre_tanh_penalty: 0.1}", "sb3.pre_tanh_penalty"),
     (EXTRA["ddpg"] + "\nresidual: {span: 1.0}", "needs max_change"),
     (EXTRA["ddpg"] + "\nmax_change: 0.25\nresidual: {base: glosa}", "residual.base"),
     (EXTRA["ddpg"] + "\nmax_change: 0.25\nresidual: {base: 'idm:T=-1'}", "residual.base"),
@@ -301,12 +304,12 @@ def test_a_bad_final_learning_rate_fraction_names_file_line_and_field(tmp_path, 
     assert "hyperparameters.final_learning_rate_fraction" in msg and "ddpg.yaml: line 19" in msg  # the line written above
 
 
-def _smooth_model(tmp_path, algo, smoothness):
+def _smooth_model(tmp_path, algo, smoothness, more=""):
     """A small model whose replay buffer holds 400 random transitions (no training yet)."""
     from stable_baselines3.common.logger import configure
 
     from sicontrol.training.run import build_model, make_env
-    path = small_config(tmp_path, algo, extra=EXTRA[algo] + f"\nsmoothness: {smoothness}")
+    path = small_config(tmp_path, algo, extra=EXTRA[algo] + f"\nsmoothness: {smoothness}\n{more}")
     config = load_algo_config(path)
     model = build_model(config, make_env(config), tmp_path)
     model.set_logger(configure(None, []))
@@ -351,21 +354,35 @@ def test_without_smoothness_the_actor_step_adds_no_gradient(tmp_path):
     assert all(th.equal(a, b) for a, b in zip(weights, model.actor.parameters()))
 
 
+def _hook_gradient_and_its_batch(model):
+    """The gradient the regulariser hook adds to each actor weight (on top of an actor-loss
+    gradient of 0.25 already there), and the replay batch it drew, drawn again with the same
+    seeds (the test recomputes the terms on it)."""
+    import torch as th
+    params = list(model.actor.parameters())
+    for p in params:
+        p.grad = th.full_like(p, 0.25)
+    np.random.seed(5), th.manual_seed(5)
+    model._add_regulariser_gradient(model.actor.optimizer, (), {})
+    hook = [p.grad - 0.25 for p in params]
+    np.random.seed(5), th.manual_seed(5)
+    return params, hook, model.replay_buffer.sample(model.batch_size)
+
+
+def _assert_same_gradients(hook, expected, atol=1e-7, rtol=1e-5):
+    import torch as th
+    assert sum(x is not None for x in expected) >= 4
+    for g, x in zip(hook, expected):
+        assert th.allclose(g, th.zeros_like(g) if x is None else x, atol=atol, rtol=rtol)
+
+
 def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
     # SAC's deterministic action: the hook's gradient on each weight equals autograd's of
     # temporal * mean|mu(s) - mu(s')| + spatial * mean|mu(s) - mu(s + e)|, recomputed here on the
     # same batch and the same draw of e.
     import torch as th
     model = _smooth_model(tmp_path, "sac", "{temporal: 0.7, spatial: 0.3, spatial_sd: 0.1}")
-    params = list(model.actor.parameters())
-    # the actor's own loss gradient already there (0.25 everywhere): the hook adds to it
-    for p in params:
-        p.grad = th.full_like(p, 0.25)
-    np.random.seed(5), th.manual_seed(5)
-    model._add_smoothness_gradient(model.actor.optimizer, (), {})
-    hook = [p.grad - 0.25 for p in params]
-    np.random.seed(5), th.manual_seed(5)
-    data = model.replay_buffer.sample(model.batch_size)
+    params, hook, data = _hook_gradient_and_its_batch(model)
     mu = model.actor.get_action_dist_params  # mean_actions, log_std, kwargs
     squash = lambda x: th.tanh(mu(x)[0])  # noqa: E731
     a = squash(data.observations)
@@ -373,9 +390,7 @@ def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
     loss = 0.7 * (a - squash(data.next_observations)).abs().mean() \
         + 0.3 * (a - squash(data.observations + e)).abs().mean()
     expected = th.autograd.grad(loss, params, allow_unused=True)  # log_std: not in the mean
-    assert sum(x is not None for x in expected) >= 4
-    for g, x in zip(hook, expected):
-        assert th.allclose(g, th.zeros_like(g) if x is None else x, atol=1e-7)
+    _assert_same_gradients(hook, expected)
 
 
 @pytest.mark.parametrize("smoothness, samples", [("null", 4), ("{temporal: 1.0}", 4 + 4 // 2)])
@@ -389,6 +404,60 @@ def test_the_smoothness_term_comes_only_with_td3s_delayed_actor_steps(tmp_path, 
     model.replay_buffer.sample = lambda *a, **k: calls.append(1) or sample(*a, **k)
     model.train(gradient_steps=4, batch_size=model.batch_size)
     assert len(calls) == samples
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "sac"])
+def test_the_pre_tanh_gradient_is_that_of_the_mean_square_before_the_squash(tmp_path, algo):
+    # x recovered from the actor's public output, atanh(mu(s)) (SAC: its deterministic action,
+    # the squashed mean), not from the layers the hook reads
+    import torch as th
+    model = _smooth_model(tmp_path, algo, "null", "pre_tanh_penalty: 0.3")
+    params, hook, data = _hook_gradient_and_its_batch(model)
+    u = model._mean_action(data.observations)
+    assert u.abs().max() < 0.999  # atanh is well conditioned here
+    expected = th.autograd.grad(0.3 * th.atanh(u).square().mean(), params, allow_unused=True)
+    _assert_same_gradients(hook, expected, atol=1e-5, rtol=1e-3)
+
+
+def test_the_pre_tanh_penalty_brings_a_saturated_actor_back_where_tanh_has_a_slope(tmp_path):
+    # A DDPG actor pushed into saturation (output bias +6: u = tanh(6 + ...) ~ 1, tanh' ~ 0).
+    # Steps with no loss of their own descend the penalty alone: the mean x^2 before the squash,
+    # about 36 at the start, must come under 1 (x recovered as atanh(u)). Without the penalty the
+    # same steps leave every output saturated.
+    import torch as th
+
+    def saturated(more):
+        model = _smooth_model(tmp_path, "ddpg", "null", more)
+        with th.no_grad():
+            model.actor.mu[-2].bias.fill_(6.0)
+        return model
+
+    def outputs(model):
+        n = model.replay_buffer.size()
+        with th.no_grad():
+            return model._mean_action(th.as_tensor(model.replay_buffer.observations[:n, 0]))
+
+    penalised, free = saturated("pre_tanh_penalty: 0.1"), saturated("")
+    for model in (penalised, free):
+        assert outputs(model).min() > 0.99
+        for _ in range(300):
+            model.actor.optimizer.zero_grad()
+            model.actor.optimizer.step()
+    assert th.atanh(outputs(penalised)).square().mean() < 1.0 and outputs(free).min() > 0.99
+
+
+def test_a_resumed_model_keeps_its_pre_tanh_penalty(tmp_path):
+    import torch as th
+    model = _smooth_model(tmp_path, "td3", "null", "pre_tanh_penalty: 0.05")
+    model.save(tmp_path / "m.zip")
+    loaded = algorithm_class("td3").load(tmp_path / "m.zip", device="cpu")
+    assert loaded.pre_tanh_penalty == 0.05
+    loaded.replay_buffer = model.replay_buffer
+    loaded.set_logger(model.logger)
+    weights = [p.detach().clone() for p in loaded.actor.parameters()]
+    loaded.actor.optimizer.zero_grad()
+    loaded.actor.optimizer.step()  # the hook alone moves the actor
+    assert not all(th.equal(a, b) for a, b in zip(weights, loaded.actor.parameters()))
 
 
 def test_a_resumed_model_keeps_its_smoothness_term(tmp_path):

@@ -1,6 +1,6 @@
-"""stable-baselines3 algorithms with the paper's separate actor and critic learning rates, an
-optional action-smoothness regulariser on the actor (CAPS), and the decaying Gaussian exploration of
-the paper's DDPG."""
+"""stable-baselines3 algorithms with the paper's separate actor and critic learning rates, optional
+regularisers of the actor (CAPS action smoothness, a pre-tanh penalty), and the decaying Gaussian
+exploration of the paper's DDPG."""
 
 from __future__ import annotations
 
@@ -33,37 +33,53 @@ class _CriticRate:
                 update_learning_rate(opt, lr)
 
 
-class _Smoothness:
-    """CAPS (Mysore et al. 2021, "Regularizing action policies for smooth control"): the actor's
-    loss gains
+class _ActorRegularisers:
+    """Terms added to the actor's loss, each over a replay batch:
 
-        temporal * mean ||mu(s) - mu(s')||  +  spatial * mean ||mu(s) - mu(s + e)||,  e ~ N(0, sd^2),
+    - CAPS (Mysore et al. 2021, "Regularizing action policies for smooth control"):
 
-    over a replay batch of transitions s -> s', with mu the deterministic action (SAC: the mean
-    squashed by tanh), in normalised action units. With actions that are the change of
-    acceleration, the temporal term is a cost on its second difference: the alternating changes
-    that the jerk reward does not remove (docs/training.md, *rougher than bare IDM*).
+          temporal * mean ||mu(s) - mu(s')||  +  spatial * mean ||mu(s) - mu(s + e)||,  e ~ N(0, sd^2),
 
-    stable-baselines3's train() computes the actor loss inline, so the term's gradient is added by a
+      over transitions s -> s', with mu the deterministic action (SAC: the mean squashed by tanh),
+      in normalised action units. With actions that are the change of acceleration, the temporal
+      term is a cost on its second difference: the alternating changes that the jerk reward does
+      not remove (docs/training.md, *rougher than bare IDM*).
+    - the pre-tanh penalty `pre_tanh * mean x(s)^2`, x the actor's output before the tanh squash
+      (SAC: the mean of its Gaussian; the regulariser of the original SAC code, weight 1e-3). A
+      deterministic actor whose x is large is stuck: tanh' ~ 0 there, so the critic's gradient no
+      longer reaches it, whatever the critic learns later. The penalty pulls x back where the
+      critic's gradient through tanh is weaker than 2 pre_tanh x: near u = 0 it is almost nothing
+      (docs/training.md, "Saturated actors").
+
+    stable-baselines3's train() computes the actor loss inline, so the terms' gradient is added by a
     pre-step hook of the actor's optimiser (torch's `register_step_pre_hook`): the step then follows
-    the gradient of the sum, as if the loss had the term, on a batch of its own. `smoothness` is a
-    (temporal, spatial, sd) tuple, saved with the model; None or zero weights: no hook."""
+    the gradient of the sum, as if the loss had the terms, on a batch of its own. `smoothness` is a
+    (temporal, spatial, sd) tuple and `pre_tanh_penalty` a weight, both saved with the model; None or
+    zero weights: no hook."""
 
     smoothness: tuple[float, float, float] | None = None
+    pre_tanh_penalty: float = 0.0
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.smoothness is not None and (self.smoothness[0] > 0 or self.smoothness[1] > 0):
-            self.actor.optimizer.register_step_pre_hook(self._add_smoothness_gradient)
+        caps = self.smoothness is not None and (self.smoothness[0] > 0 or self.smoothness[1] > 0)
+        if caps or self.pre_tanh_penalty > 0:
+            self.actor.optimizer.register_step_pre_hook(self._add_regulariser_gradient)
 
     def _mean_action(self, obs: th.Tensor) -> th.Tensor:
         return self.actor(obs)
 
-    def _add_smoothness_gradient(self, optimizer, args, kwargs) -> None:
-        temporal, spatial, sd = self.smoothness
+    def _pre_tanh(self, obs: th.Tensor) -> th.Tensor:
+        # TD3's (and DDPG's) actor: mu = Sequential(..., Linear, Tanh)
+        features = self.actor.extract_features(obs, self.actor.features_extractor)
+        return self.actor.mu[:-1](features)
+
+    def _add_regulariser_gradient(self, optimizer, args, kwargs) -> None:
+        temporal, spatial, sd = self.smoothness or (0.0, 0.0, 0.0)
         data = self.replay_buffer.sample(self.batch_size, env=self._vec_normalize_env)
-        action = self._mean_action(data.observations)
         loss = th.zeros(())
+        if temporal > 0 or spatial > 0:
+            action = self._mean_action(data.observations)
         if temporal > 0:
             step = th.linalg.vector_norm(action - self._mean_action(data.next_observations), dim=1)
             loss = loss + temporal * step.mean()
@@ -71,17 +87,23 @@ class _Smoothness:
         if spatial > 0:
             near = data.observations + sd * th.randn_like(data.observations)
             loss = loss + spatial * th.linalg.vector_norm(action - self._mean_action(near), dim=1).mean()
+        if self.pre_tanh_penalty > 0:
+            x2 = self._pre_tanh(data.observations).square().mean()
+            loss = loss + self.pre_tanh_penalty * x2
+            self.logger.record_mean("train/pre_tanh_square", x2.item())
         loss.backward()
 
 
-class _Options(_Smoothness, _CriticRate):
+class _Options(_ActorRegularisers, _CriticRate):
     """The keyword options of ours, set before stable-baselines3's constructor builds the model
-    (`_setup_model` reads `smoothness`)."""
+    (`_setup_model` reads `smoothness` and `pre_tanh_penalty`)."""
 
     def __init__(self, *args, critic_learning_rate: float | None = None,
-                 smoothness: tuple[float, float, float] | None = None, **kwargs):
+                 smoothness: tuple[float, float, float] | None = None,
+                 pre_tanh_penalty: float = 0.0, **kwargs):
         self.critic_learning_rate = critic_learning_rate
         self.smoothness = smoothness
+        self.pre_tanh_penalty = pre_tanh_penalty
         super().__init__(*args, **kwargs)
 
 
@@ -100,6 +122,10 @@ class SACSeparateRates(_Options, SAC):
 
     def _mean_action(self, obs: th.Tensor) -> th.Tensor:
         return self.actor(obs, deterministic=True)
+
+    def _pre_tanh(self, obs: th.Tensor) -> th.Tensor:
+        mean, _, _ = self.actor.get_action_dist_params(obs)
+        return mean
 
 
 _CLASSES = {"ddpg": DDPGSeparateRates, "td3": TD3SeparateRates, "sac": SACSeparateRates}

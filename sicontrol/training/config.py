@@ -162,6 +162,10 @@ class AlgoConfig(FileModel):
     entropy: Entropy | None = None
     smoothness: Smoothness | None = Field(None, description="action-smoothness regulariser (CAPS); "
                                           "null: none")
+    pre_tanh_penalty: float = Field(0.0, ge=0, le=100, description=(
+        "weight of mean x^2 in the actor's loss, x its output before the tanh squash (SAC: the "
+        "Gaussian's mean): keeps a deterministic actor out of saturation, where the critic's "
+        "gradient cannot reach it (docs/training.md); 0: off"))
     sb3: dict[str, Any] = Field(default_factory=dict, description="other stable-baselines3 arguments")
     limits: TrainingLimits = Field(default_factory=TrainingLimits)
 
@@ -233,7 +237,8 @@ def load_algo_config(name: str | Path) -> AlgoConfig:
             if "policy" in names:
                 break
     allowed = params - _OWN - {"self", "args", "kwargs", "critic_learning_rate",
-                               "entropy_learning_rate", "smoothness"}
+                               "entropy_learning_rate", "smoothness",
+                               "pre_tanh_penalty"}
     for key in config.sb3:
         if key not in allowed:
             raise InputError(f"not a {config.algo.upper()} argument sicontrol passes through "

@@ -87,6 +87,8 @@ def build_model(config: AlgoConfig, env: LoopVecEnv, run_dir: Path):
     if config.smoothness is not None:
         m = config.smoothness
         kwargs["smoothness"] = (m.temporal, m.spatial, m.spatial_sd)
+    if config.pre_tanh_penalty > 0:
+        kwargs["pre_tanh_penalty"] = config.pre_tanh_penalty
     kwargs.update(config.sb3)
     return cls("MlpPolicy", env, **kwargs)
 
