@@ -46,9 +46,9 @@ noise:
   initial_variance: 3.0
   decay: 0.0005
   min_variance: 0.01
-# The actor's output before its tanh squash costs 0.1 x its square: without it 7 of grid 32's 10
-# actors sat at the bound of the residual (|u| > 0.95 on at least 99.8 % of hard_brake's
-# decisions), where tanh' ~ 0 and the critic's gradient no longer moves them, and 3 runs failed a
-# bar; with it (grid 35) 10 of 10 are competent (docs/training.md "Saturated actors").
+# The actor's output before its tanh squash costs 0.1 x its square: without it 8 of grid 32's 10
+# actors sat at the bound of the residual (|u| > 0.95 on more than half of hard_brake's
+# decisions), where tanh' ~ 0 scales the critic's gradient down, and 3 runs failed a bar; with it
+# (grid 35) none does and 10 of 10 are competent (docs/training.md "Saturated actors").
 pre_tanh_penalty: 0.1
 sb3: {}

@@ -46,9 +46,9 @@ noise:
   initial_variance: 3.0
   decay: 0.0005
   min_variance: 0.01
-# The actor's output before its tanh squash costs 0.1 x its square: without it 5 of grid 32's 10
-# actors sat at the bound of the residual (|u| > 0.95 on 93-100 % of hard_brake's decisions),
-# where tanh' ~ 0 and the critic's gradient no longer moves them, and 3 runs failed a bar; with it
+# The actor's output before its tanh squash costs 0.1 x its square: without it 6 of grid 32's 10
+# actors sat at the bound of the residual (|u| > 0.95 on more than half of hard_brake's
+# decisions), where tanh' ~ 0 scales the critic's gradient down, and 3 runs failed a bar; with it
 # (grid 36) none does and 9 of 10 are competent (docs/training.md "Saturated actors").
 pre_tanh_penalty: 0.1
 sb3: {policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5}

@@ -37,6 +37,7 @@ from sicontrol.training.run import load_policy
 
 FOLLOWING_GAP = 50.0  # m: an LV closer than this is being followed
 SATURATED = 0.95  # |u| above this: tanh' < 0.1, the actor at its bound
+AT_BOUND = f"share |u| > {SATURATED}"
 
 
 def reversals_per_minute(r: np.ndarray, decision_interval: float) -> float:
@@ -85,7 +86,7 @@ def residual_use(run: Path, scenario: str, model: Path | None = None) -> dict[st
             "reversals of r per min": reversals_per_minute(trace, policy.decision_interval),
             "share clipped": float(np.concatenate(clipped).mean())
             if policy.residual.action == "target" else float("nan"),
-            "share |u| > 0.95": float(np.concatenate(at_bound).mean())}
+            AT_BOUND: float(np.concatenate(at_bound).mean())}
 
 
 def main() -> None:
@@ -98,10 +99,10 @@ def main() -> None:
         "checkpoints/model.zip (the last policy)"))
     args = ap.parse_args()
     cols = ["mean |r|", "p95 |r|", "share |r| > span/2", "mean r following", "mean r free",
-            "reversals of r per min", "share clipped", "share |u| > 0.95", "delay", "base delay", "jerk", "base jerk"]
+            "reversals of r per min", "share clipped", AT_BOUND, "delay", "base delay", "jerk", "base jerk"]
     units = {"share |r| > span/2": "", "delay": " (s)", "base delay": " (s)", "jerk": " (m/s³)",
              "base jerk": " (m/s³)", "reversals of r per min": "", "share clipped": "",
-             "share |u| > 0.95": ""}
+             AT_BOUND: ""}
     header = " | ".join(c + units.get(c, " (m/s²)") for c in cols)
     print(f"| run | scenario | {header} |")
     print("|---|---|" + "---|" * len(cols))

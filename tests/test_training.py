@@ -304,7 +304,7 @@ def test_a_bad_final_learning_rate_fraction_names_file_line_and_field(tmp_path, 
     assert "hyperparameters.final_learning_rate_fraction" in msg and "ddpg.yaml: line 19" in msg  # the line written above
 
 
-def _smooth_model(tmp_path, algo, smoothness, more=""):
+def _model_with_replay(tmp_path, algo, smoothness, more=""):
     """A small model whose replay buffer holds 400 random transitions (no training yet)."""
     from stable_baselines3.common.logger import configure
 
@@ -337,7 +337,7 @@ def _mean_step(model):
 def test_the_temporal_smoothness_term_alone_drives_consecutive_actions_together(tmp_path, algo):
     # Optimiser steps with no loss of their own: only the pre-step hook gives a gradient, so the
     # actor descends ||mu(s) - mu(s')|| alone and consecutive actions must draw together.
-    model = _smooth_model(tmp_path, algo, "{temporal: 1.0}")
+    model = _model_with_replay(tmp_path, algo, "{temporal: 1.0}")
     before = _mean_step(model)
     for _ in range(300):
         model.actor.optimizer.zero_grad()
@@ -347,7 +347,7 @@ def test_the_temporal_smoothness_term_alone_drives_consecutive_actions_together(
 
 def test_without_smoothness_the_actor_step_adds_no_gradient(tmp_path):
     import torch as th
-    model = _smooth_model(tmp_path, "ddpg", "null")
+    model = _model_with_replay(tmp_path, "ddpg", "null")
     weights = [p.detach().clone() for p in model.actor.parameters()]
     model.actor.optimizer.zero_grad()
     model.actor.optimizer.step()
@@ -381,7 +381,7 @@ def test_the_smoothness_gradient_is_that_of_the_caps_loss(tmp_path):
     # temporal * mean|mu(s) - mu(s')| + spatial * mean|mu(s) - mu(s + e)|, recomputed here on the
     # same batch and the same draw of e.
     import torch as th
-    model = _smooth_model(tmp_path, "sac", "{temporal: 0.7, spatial: 0.3, spatial_sd: 0.1}")
+    model = _model_with_replay(tmp_path, "sac", "{temporal: 0.7, spatial: 0.3, spatial_sd: 0.1}")
     params, hook, data = _hook_gradient_and_its_batch(model)
     mu = model.actor.get_action_dist_params  # mean_actions, log_std, kwargs
     squash = lambda x: th.tanh(mu(x)[0])  # noqa: E731
@@ -398,7 +398,7 @@ def test_the_smoothness_term_comes_only_with_td3s_delayed_actor_steps(tmp_path, 
                                                                         samples):
     # TD3 steps its actor every policy_delay = 2 critic updates: 4 gradient steps sample 4
     # batches for the critic and, with the term, one more for each of the 2 actor steps.
-    model = _smooth_model(tmp_path, "td3", smoothness)
+    model = _model_with_replay(tmp_path, "td3", smoothness)
     assert model.policy_delay == 2
     sample, calls = model.replay_buffer.sample, []
     model.replay_buffer.sample = lambda *a, **k: calls.append(1) or sample(*a, **k)
@@ -411,7 +411,7 @@ def test_the_pre_tanh_gradient_is_that_of_the_mean_square_before_the_squash(tmp_
     # x recovered from the actor's public output, atanh(mu(s)) (SAC: its deterministic action,
     # the squashed mean), not from the layers the hook reads
     import torch as th
-    model = _smooth_model(tmp_path, algo, "null", "pre_tanh_penalty: 0.3")
+    model = _model_with_replay(tmp_path, algo, "null", "pre_tanh_penalty: 0.3")
     params, hook, data = _hook_gradient_and_its_batch(model)
     u = model._mean_action(data.observations)
     assert u.abs().max() < 0.999  # atanh is well conditioned here
@@ -419,36 +419,35 @@ def test_the_pre_tanh_gradient_is_that_of_the_mean_square_before_the_squash(tmp_
     _assert_same_gradients(hook, expected, atol=1e-5, rtol=1e-3)
 
 
-def test_the_pre_tanh_penalty_brings_a_saturated_actor_back_where_tanh_has_a_slope(tmp_path):
-    # A DDPG actor pushed into saturation (output bias +6: u = tanh(6 + ...) ~ 1, tanh' ~ 0).
-    # Steps with no loss of their own descend the penalty alone: the mean x^2 before the squash,
-    # about 36 at the start, must come under 1 (x recovered as atanh(u)). Without the penalty the
-    # same steps leave every output saturated.
+def test_at_saturation_the_pre_tanh_gradient_is_large_where_the_squashed_one_vanishes(tmp_path):
+    # A DDPG actor pushed into saturation (output bias +6: u = tanh(x) ~ 1, tanh'(x) ~ 1e-5). The
+    # hook's gradient on that bias must be d/db of 0.1 mean x^2 = 0.2 mean x (about 1.2), with x
+    # read from the Tanh's input by a forward hook, not by the code under test. A penalty on the
+    # squashed u would give 0.2 mean u tanh'(x), about 1e-5, and a hook that ignored the weight
+    # another multiple.
     import torch as th
-
-    def saturated(more):
-        model = _smooth_model(tmp_path, "ddpg", "null", more)
-        with th.no_grad():
-            model.actor.mu[-2].bias.fill_(6.0)
-        return model
-
-    def outputs(model):
-        n = model.replay_buffer.size()
-        with th.no_grad():
-            return model._mean_action(th.as_tensor(model.replay_buffer.observations[:n, 0]))
-
-    penalised, free = saturated("pre_tanh_penalty: 0.1"), saturated("")
-    for model in (penalised, free):
-        assert outputs(model).min() > 0.99
-        for _ in range(300):
-            model.actor.optimizer.zero_grad()
-            model.actor.optimizer.step()
-    assert th.atanh(outputs(penalised)).square().mean() < 1.0 and outputs(free).min() > 0.99
+    model = _model_with_replay(tmp_path, "ddpg", "null", "pre_tanh_penalty: 0.1")
+    bias = model.actor.mu[-2].bias
+    with th.no_grad():
+        bias.fill_(6.0)
+    for p in model.actor.parameters():
+        p.grad = None
+    np.random.seed(5), th.manual_seed(5)
+    model._add_regulariser_gradient(model.actor.optimizer, (), {})
+    seen = []
+    handle = model.actor.mu[-1].register_forward_hook(lambda m, inp, out: seen.append(inp[0]))
+    np.random.seed(5), th.manual_seed(5)
+    with th.no_grad():
+        u = model.actor(model.replay_buffer.sample(model.batch_size).observations)
+    handle.remove()
+    x = seen[0]
+    assert u.min() > 0.999 and x.mean() > 4
+    assert bias.grad.item() == pytest.approx(0.2 * x.mean().item(), rel=1e-4)
 
 
 def test_a_resumed_model_keeps_its_pre_tanh_penalty(tmp_path):
     import torch as th
-    model = _smooth_model(tmp_path, "td3", "null", "pre_tanh_penalty: 0.05")
+    model = _model_with_replay(tmp_path, "td3", "null", "pre_tanh_penalty: 0.05")
     model.save(tmp_path / "m.zip")
     loaded = algorithm_class("td3").load(tmp_path / "m.zip", device="cpu")
     assert loaded.pre_tanh_penalty == 0.05
@@ -461,7 +460,7 @@ def test_a_resumed_model_keeps_its_pre_tanh_penalty(tmp_path):
 
 
 def test_a_resumed_model_keeps_its_smoothness_term(tmp_path):
-    model = _smooth_model(tmp_path, "td3", "{temporal: 1.0}")
+    model = _model_with_replay(tmp_path, "td3", "{temporal: 1.0}")
     model.save(tmp_path / "m.zip")
     loaded = algorithm_class("td3").load(tmp_path / "m.zip", device="cpu")
     assert tuple(loaded.smoothness) == (1.0, 0.0, 0.05)

@@ -45,11 +45,11 @@ class _ActorRegularisers:
       term is a cost on its second difference: the alternating changes that the jerk reward does
       not remove (docs/training.md, *rougher than bare IDM*).
     - the pre-tanh penalty `pre_tanh * mean x(s)^2`, x the actor's output before the tanh squash
-      (SAC: the mean of its Gaussian; the regulariser of the original SAC code, weight 1e-3). A
-      deterministic actor whose x is large is stuck: tanh' ~ 0 there, so the critic's gradient no
-      longer reaches it, whatever the critic learns later. The penalty pulls x back where the
-      critic's gradient through tanh is weaker than 2 pre_tanh x: near u = 0 it is almost nothing
-      (docs/training.md, "Saturated actors").
+      (SAC: the mean of its Gaussian, which the original SAC code regularises likewise). Where x
+      is large, tanh' ~ 0 scales the critic's gradient down by orders of magnitude, and measured
+      DDPG and TD3 actors stayed at the bound (docs/training.md, "Saturated actors"); the
+      penalty's gradient, 2 pre_tanh x, grows with x and pulls it back, and near u = 0 it is
+      almost nothing.
 
     stable-baselines3's train() computes the actor loss inline, so the terms' gradient is added by a
     pre-step hook of the actor's optimiser (torch's `register_step_pre_hook`): the step then follows
@@ -71,6 +71,7 @@ class _ActorRegularisers:
 
     def _pre_tanh(self, obs: th.Tensor) -> th.Tensor:
         # TD3's (and DDPG's) actor: mu = Sequential(..., Linear, Tanh)
+        assert isinstance(self.actor.mu[-1], th.nn.Tanh), "stable-baselines3's TD3 actor changed"
         features = self.actor.extract_features(obs, self.actor.features_extractor)
         return self.actor.mu[:-1](features)
 

@@ -164,8 +164,8 @@ class AlgoConfig(FileModel):
                                           "null: none")
     pre_tanh_penalty: float = Field(0.0, ge=0, le=100, description=(
         "weight of mean x^2 in the actor's loss, x its output before the tanh squash (SAC: the "
-        "Gaussian's mean): keeps a deterministic actor out of saturation, where the critic's "
-        "gradient cannot reach it (docs/training.md); 0: off"))
+        "Gaussian's mean): keeps a deterministic actor off the action's bound, where tanh' ~ 0 "
+        "scales the critic's gradient down (docs/training.md); 0: off"))
     sb3: dict[str, Any] = Field(default_factory=dict, description="other stable-baselines3 arguments")
     limits: TrainingLimits = Field(default_factory=TrainingLimits)
 
