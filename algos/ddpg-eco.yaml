@@ -1,4 +1,4 @@
-# DDPG eco-driving: algos/ddpg.yaml with rewards_eco.yaml (issue 13), nothing else changed.
+# DDPG eco-driving: algos/ddpg-pure.yaml with rewards_eco.yaml (issue 13), nothing else changed.
 # DDPG. Hyperparameters of the paper's Table 2 unless marked; docs/training.md says why each
 # deviation was made and what it buys.
 algo: ddpg
@@ -13,7 +13,7 @@ decision_interval: 0.4
 total_timesteps: 20000
 seed: 0
 checkpoint_every: 10000
-selection: {every: 1250}  # as algos/ddpg.yaml
+selection: {every: 1250}  # as algos/ddpg-pure.yaml
 reward_scale: 0.1
 # Act on the change of acceleration, at most 1 m/s^2 per decision (docs/training.md): with
 # acceleration actions the policies kept a +-2 m/s^2 limit cycle (mean |jerk| 1.3-4.7 m/s^3).

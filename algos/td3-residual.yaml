@@ -2,7 +2,7 @@
 # updates and target policy smoothing at their defaults.
 algo: td3
 description: >
-  TD3 with the DDPG settings of algos/ddpg.yaml (paper Table 2 where it applies): actor lr 1e-3,
+  TD3 with the DDPG settings of algos/ddpg-pure.yaml (paper Table 2 where it applies): actor lr 1e-3,
   critic lr 1.5e-3, gamma 0.99, batch 256, buffer 150 000, 3 hidden layers of 30, decaying Gaussian
   exploration; tau 0.005, decisions every 0.4 s, learning rewards, acting on a bounded
   correction to IDM's acceleration (residual).
@@ -19,7 +19,7 @@ selection: {every: 1250}
 reward_scale: 0.1
 # Residual on IDM (docs/training.md, "Residual on IDM"; docs/model.md "Residual action"): the
 # action changes a correction of at most 1 m/s^2 to IDM's acceleration (IDM re-evaluated every
-# physics step) by at most 0.25 m/s^2 per decision. Otherwise algos/td3.yaml.
+# physics step) by at most 0.25 m/s^2 per decision. Otherwise algos/td3-pure.yaml.
 max_change: 0.25
 residual: {base: idm, span: 1.0}
 # line_log_distance: the distance to the line on a log scale; without it the policies stood a

@@ -1,10 +1,11 @@
 """Training throughput and wall time to a competent policy at several `--n-envs`.
 
-Run: .venv/bin/python benchmarks/bench_training.py [--algos sac ddpg] [--n-envs 1 4 16]
+Run: .venv/bin/python benchmarks/bench_training.py [--algos sac-pure ddpg-pure] [--n-envs 1 4 16]
                                                    [--seeds 0 1 2] [--prefix bench]
-Each algorithm x n_envs x seed trains with its shipped config (`sictl train --algo A --seed S
---n-envs N`), one run at a time, then is judged by the competence bars of docs/results.md
-(`sicontrol.experiments.competence`) on the test scenarios. Runs are runs/PREFIX-ALGO-nN-seedS;
+Each algorithm file x n_envs x seed trains (`sictl train --algo A --seed S --n-envs N`, A a
+shipped file's name: by default the pure files, with no base law), one run at a time, then is
+judged by the competence bars of docs/results.md (`sicontrol.experiments.competence`) on the test
+scenarios. Runs are runs/PREFIX-ALGO-nN-seedS;
 finished ones are judged again, not retrained, and interrupted ones resumed, so the benchmark
 resumes. Tables: runs/PREFIX-training-ALGOS-runs.csv and runs/PREFIX-training-ALGOS-summary.csv.
 decisions/s is total decisions over the training's own wall time (timing.csv, which includes the
@@ -35,7 +36,7 @@ def train_wall(run: Path) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--algos", nargs="*", default=["sac", "ddpg"])
+    ap.add_argument("--algos", nargs="*", default=["sac-pure", "ddpg-pure"])
     ap.add_argument("--n-envs", nargs="*", type=int, default=[1, 4, 16])
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
     ap.add_argument("--prefix", default="bench")

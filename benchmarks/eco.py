@@ -1,5 +1,5 @@
 """Eco-driving benchmark (issue 13): the eco DDPG (algos/ddpg-eco.yaml, rewards_eco.yaml) against the
-non-eco DDPG (algos/ddpg.yaml) over seeds, beside IDM, ACC, Gipps and GLOSA.
+non-eco pure DDPG (algos/ddpg-pure.yaml) over seeds, beside IDM, ACC, Gipps and GLOSA.
 
 Run:  .venv/bin/python benchmarks/eco.py train --seeds 0 1 2      # one run at a time, timed
       .venv/bin/python benchmarks/eco.py evaluate [--out docs/eco]  # table, CSVs, trade-off figures
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 RUNS = Path("runs")  # runs/eco-<variant>-seed<S>: a run name is one path component
-VARIANTS = {"ddpg": "algos/ddpg.yaml", "ddpg-eco": "algos/ddpg-eco.yaml"}
+VARIANTS = {"ddpg": "algos/ddpg-pure.yaml", "ddpg-eco": "algos/ddpg-eco.yaml"}
 BASELINES = ("idm", "acc", "gipps", "glosa")
 # signal_matrix_eco is signal_matrix with 300 m (not 30 m) after the line, so that energy per km is
 # compared at regained speed (docs/model.md, the end-speed caveat); compliance up to the line is the

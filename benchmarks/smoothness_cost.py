@@ -1,7 +1,7 @@
 """What the CAPS smoothness term (`smoothness:` in an algorithm file) costs in training time.
 
-Each shipped algorithm is trained for --decisions decisions (after its `learning_starts`) with its
-shipped config, once with `smoothness: {temporal: T}` and once without, alternating the two
+Each algorithm is trained for --decisions decisions (after its `learning_starts`) with its pure
+file (algos/ALGO-pure.yaml, no base law), once with `smoothness: {temporal: T}` and once without, alternating the two
 --repeats times in this process (torch on one thread, as a grid worker trains), so that the
 machine's load falls on both alike. The figure is the ratio of the median wall times (on / off):
 it does not depend on how fast the machine is, only on the extra replay batch and actor forward
@@ -66,7 +66,7 @@ def main() -> None:
     print("| algorithm | median wall off (s) | median wall on (s) | on / off |")
     print("|---|---|---|---|")
     for algo in args.algos:
-        off, on = alternate(lambda on: load_algo_config(algo).model_copy(update={
+        off, on = alternate(lambda on: load_algo_config(f"{algo}-pure").model_copy(update={
             "smoothness": Smoothness(temporal=args.temporal) if on else None}),
             args.decisions, args.repeats)
         print(f"| {algo} | {off:.1f} | {on:.1f} | {on / off:.2f} |", flush=True)

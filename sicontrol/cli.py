@@ -199,7 +199,9 @@ def data_import_csv(
 # -- train ---------------------------------------------------------------------------------
 @app.command("train")
 def train_cmd(
-    algo: Annotated[Optional[str], typer.Option("--algo", help="ddpg, sac or td3 (uses algos/ALGO.yaml)")] = None,
+    algo: Annotated[Optional[str], typer.Option("--algo", help=(
+        "ddpg, sac or td3: algos/ALGO.yaml, a correction to the tuned IDM; or a shipped file by "
+        "name, e.g. sac-pure (no base law)"))] = None,
     scenario: Annotated[Optional[str], typer.Option("--scenario", "-s", help="overrides the config's")] = None,
     rewards: RewardsOpt = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="algorithm config YAML")] = None,
@@ -341,7 +343,7 @@ def sweep_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
     rewards: Annotated[Optional[list[Path]], typer.Option(
         "--rewards", help="rewards file; for 'train', each one is a variant (repeatable)")] = None,
-    algo: Annotated[Optional[list[str]], typer.Option("--algo", help="train: ddpg sac td3")] = None,
+    algo: Annotated[Optional[list[str]], typer.Option("--algo", help="train: ddpg sac td3 (algos/ALGO.yaml unless --config)")] = None,
     seeds: Annotated[str, typer.Option(help="train: seeds, e.g. 0-4 or 0,2")] = "0",
     config: Annotated[Optional[list[Path]], typer.Option("--config", help="train: config variants")] = None,
     scenario: Annotated[Optional[str], typer.Option("--scenario", "-s", help="train: scenario")] = None,

@@ -188,7 +188,7 @@ def test_the_action_span_reaches_training_and_evaluation():
     from sicontrol.scenario import expand_cases
     from sicontrol.training.config import load_algo_config
     from sicontrol.training.run import make_env
-    cfg = load_algo_config("ddpg").model_copy(update={"action_span": "effective", "n_envs": 2})
+    cfg = load_algo_config("ddpg-pure").model_copy(update={"action_span": "effective", "n_envs": 2})
     venv = make_env(cfg).venv
     venv.reset(seed=0)
     sim = venv.loop.sim

@@ -190,6 +190,8 @@ def test_shipped_rewards_is_the_papers_table():
     assert params["ttc"].threshold == 4 and params["efficiency"].s0 == 2 and params["efficiency"].T == 1.5
     assert params["signal"].reaction_time == 1.5 and params["signal"].a_comf == -2
     assert params["jerk"].a_min == -4 and params["jerk"].a_max == 2 and params["speed"].v_limit == 15
+    # the paper's TTC and headway are to the LV, not the virtual stop-line vehicle (issue 11)
+    assert params["ttc"].leader == params["efficiency"].leader == "real"
 
 
 finite = st.floats(-1e4, 1e4, allow_nan=False)

@@ -42,6 +42,18 @@ def test_validation_scenarios_are_disjoint_from_training_and_testing():
     assert not set(VALIDATION_SCENARIOS) & set(TEST_SCENARIOS + stress_scenarios())
 
 
+def test_training_mix_holds_no_stress_scenario():
+    """The stress scenarios are never trained on (issue 11): the training mix is the train pairs
+    and the OU templates, whose OU draws are seeded apart from every stress scenario's."""
+    mix = load_scenario("training")
+    assert sorted(mix.include) == ["ou_training.yaml", "pairs_train.yaml"]
+    train_seed = load_scenario("ou_training").seed
+    for name in stress_scenarios():
+        s = load_scenario(name)
+        assert s.seed != train_seed, name
+        assert s.leader.kind != "recorded" or "split" not in s.leader.model_fields_set, name
+
+
 def test_validation_score_by_hand():
     f = {"collisions": 0, "red_violations": 1, "shield_pct": 0.5, "min_gap": 1.0, "max_decel": 3.0,
          "max_accel": 2.0, "mean_abs_jerk": 0.3, "rms_jerk_10hz": 1.0,
@@ -89,7 +101,7 @@ def test_model_selection_takes_comfort_bars_where_selection_bars_says(tmp_path):
     from sicontrol.training.config import load_algo_config
 
     path = str(SCENARIO_DIR / "validation" / "hard_brake_validation.yaml")
-    config = load_algo_config("ddpg")
+    config = load_algo_config("ddpg-pure")
 
     def selecting(bars):
         return config.model_copy(update={"selection": config.selection.model_copy(
@@ -123,7 +135,7 @@ def test_model_selection_scores_with_the_bars_selection_bars_names(tmp_path, mon
             pass
     monkeypatch.setattr(P, "TrainedPolicy", FakePolicy)
     monkeypatch.setattr(C, "measure", lambda driver, names: figures(isinstance(driver, FakePolicy)))
-    config = load_algo_config("ddpg")
+    config = load_algo_config("ddpg-pure")
     sel = config.selection.model_copy(update={"scenarios": [hb, sm], "pace": True,
                                               "bars": {hb: "hard_brake", sm: "signal_matrix"}})
     score = ModelSelection(tmp_path, config.model_copy(update={"selection": sel}))._measure(
@@ -297,7 +309,7 @@ def test_a_resumed_selection_evaluates_on_the_same_grid_and_drops_later_rows(tmp
     from sicontrol.training.config import load_algo_config
     from sicontrol.training.selection import LOG, ModelSelection
 
-    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg-pure"))
     rows = "timesteps,score\n2500,-3\n5000,-2\n7500,-2\n10000,-1\n12500,-1\n"
     (tmp_path / LOG).write_text(rows)
     sel.model = SimpleNamespace(num_timesteps=10_000)
@@ -323,7 +335,7 @@ def test_a_resumed_run_logs_its_kept_policy_as_kept_again(tmp_path, monkeypatch)
     (tmp_path / BEST_STATE).write_text(json.dumps({"num_timesteps": 12_500}))
     kept, worse = ValidationScore(1, 0.0, 0.2), ValidationScore(2, 0.0, 0.1)
     scores = iter([kept, worse, kept, kept])  # best/ on resume, then 11,250, 12,500, 13,750
-    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg-pure"))
     monkeypatch.setattr(sel, "_measure", lambda path: next(scores))
     sel.model = SimpleNamespace(num_timesteps=10_000, save=lambda p: Path(p).write_bytes(b"new"))
     sel.on_training_start({}, {})
@@ -343,7 +355,7 @@ def test_validation_log_of_an_older_run_gains_the_new_columns(tmp_path):
 
     (tmp_path / LOG).write_text("timesteps,score,failed_checks,hard_brake_jerk,best,failed\r\n"
                                 "2500,-2.2,2,0.3,1,-\r\n")
-    sel = ModelSelection(tmp_path, load_algo_config("ddpg"))
+    sel = ModelSelection(tmp_path, load_algo_config("ddpg-pure"))
     sel._log({"timesteps": 5000, "score": -1.0, "failed_checks": 1, "uncrossed": 0.0,
               "hard_brake_jerk": 0.2, "best": 1, "failed": "-"})
     assert (tmp_path / LOG).read_bytes() == (

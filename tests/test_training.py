@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from sicontrol.env import SignalisedIntersectionEnv
+from sicontrol.experiments.competence import TUNED_IDM
 from sicontrol.metrics import summarize
 from sicontrol.rewards import CompositeReward, resolve_rewards
 from sicontrol.rollout import rollout
@@ -214,22 +215,41 @@ def test_bad_config_exits_2(cli, tmp_path, extra, field):
     assert not (tmp_path / "runs" / "run").exists()
 
 
-def test_shipped_configs_hold_the_papers_hyperparameters():
-    ddpg = load_algo_config("ddpg")
+@pytest.mark.parametrize("suffix", ["", "-pure"])
+def test_shipped_configs_hold_the_papers_hyperparameters(suffix):
+    ddpg = load_algo_config("ddpg" + suffix)
     h = ddpg.hyperparameters
     assert (h.actor_learning_rate, h.critic_learning_rate, h.gamma, h.batch_size, h.buffer_size,
             h.net_arch) == (1e-3, 1.5e-3, 0.99, 256, 150000, [30, 30, 30])
     assert (ddpg.noise.initial_variance, ddpg.noise.decay) == (3.0, 0.0005)
-    sac = load_algo_config("sac")
+    sac = load_algo_config("sac" + suffix)
     assert (sac.hyperparameters.actor_learning_rate, sac.hyperparameters.critic_learning_rate,
             sac.hyperparameters.buffer_size) == (1e-3, 2e-3, 300000)
     assert sac.entropy.target_entropy == -2 and sac.entropy.initial_log_alpha == -2
-    td3 = load_algo_config("td3")              # its SB3 pass-through keys are accepted
+    td3 = load_algo_config("td3" + suffix)      # its SB3 pass-through keys are accepted
     assert td3.sb3 == {"policy_delay": 2, "target_policy_noise": 0.2, "target_noise_clip": 0.5}
-    assert td3.action_span == "effective" and ddpg.action_span == sac.action_span == "limits"
-    for name in ("ddpg", "sac", "td3"):
-        cfg = load_algo_config(name)
-        assert cfg.max_change == 1.0 and cfg.decision_interval == 0.4 and cfg.total_timesteps == 20000
+    for cfg in (ddpg, sac, td3):
+        assert cfg.max_change == 1.0 and cfg.decision_interval == 0.4
+
+
+def test_algo_names_the_direct_residual_and_pure_names_no_base_law():
+    """`--algo ddpg|sac|td3` is the recipe docs/results.md shows competent: a correction of at most
+    0.5 m/s^2 set directly on the tuned IDM, 10,000 decisions, selection held to IDM's pace; the
+    `-pure` files act alone on the change of acceleration for 20,000 (docs/training.md)."""
+    for algo in ("ddpg", "sac", "td3"):
+        default, pure = load_algo_config(algo), load_algo_config(f"{algo}-pure")
+        assert default.algo == pure.algo == algo
+        assert (default.residual.base, default.residual.span, default.residual.action) == (
+            TUNED_IDM, 0.5, "target")
+        assert default.max_change >= 2 * default.residual.span  # set directly: the clip never binds
+        assert default.total_timesteps == 10000 and default.selection.pace
+        assert default.selection.trained_only and default.action_span == "limits"
+        assert default.pre_tanh_penalty == (0.0 if algo == "sac" else 0.1)
+        assert pure.residual is None and pure.total_timesteps == 20000
+        assert not pure.selection.pace and pure.pre_tanh_penalty == 0.0
+    assert load_algo_config("td3-pure").action_span == "effective"
+    assert load_algo_config("ddpg-pure").action_span == load_algo_config("sac-pure").action_span \
+        == "limits"
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "sac"])
