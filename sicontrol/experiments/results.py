@@ -85,7 +85,8 @@ def _label(r: dict) -> str:
     return r["algo"] + ("" if v in ("default", "reference") else f"-{v}")
 
 
-def _md(df: pd.DataFrame) -> str:
+def markdown_table(df: pd.DataFrame) -> str:
+    """A Markdown table of `df`: floats to 3 significant figures, NaN empty, booleans yes/no."""
     if df.empty:
         return "(none)"
 
@@ -237,7 +238,7 @@ def _arms_section(arms, names, bar: float, stress, pace: dict[str, float], figur
     md = ["## Runs beside the grid (the paper arm)", "",
           "Trained on their own (`sictl train --config FILE`), not part of the grid, evaluated on "
           "the same scenarios and bars at this page's commit. docs/training.md says what each "
-          "configuration is.", "", _md(pd.DataFrame(rows)), ""]
+          "configuration is.", "", markdown_table(pd.DataFrame(rows)), ""]
     for r in records:
         curve = Path(r["run_dir"]) / "training_curve.png"
         if curve.exists():
@@ -343,14 +344,14 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         scores = score_matrices(done, references, names, bar, stress)
         tables = write_grid_statistics(scores, figures_dir, reps)
         st = tables["statistics"]
-        stats_md = _md(pd.DataFrame({
+        stats_md = markdown_table(pd.DataFrame({
             "score": st["score"], "algorithm": st["algo"], "runs": st["runs"], "scenarios": st["tasks"],
             "IQM [95 % CI]": [f"{a:.3f} [{b:.3f}, {c:.3f}]" for a, b, c in
                               zip(st["iqm"], st["iqm_low"], st["iqm_high"])],
             "mean [95 % CI]": [f"{a:.3f} [{b:.3f}, {c:.3f}]" for a, b, c in
                                zip(st["mean"], st["mean_low"], st["mean_high"])]}))
         im = tables["improvement"]
-        poi_md = _md(pd.DataFrame({
+        poi_md = markdown_table(pd.DataFrame({
             "score": im["score"], "X": im["x"], "Y": im["y"],
             "P(X > Y) [95 % CI]": [f"{a:.2f} [{b:.2f}, {c:.2f}]" for a, b, c in
                                    zip(im["p"], im["p_low"], im["p_high"])]}))
@@ -403,7 +404,8 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         f"red violation, every signal case crosses, stands at most {STOP_SHORT:g} m short, within "
         f"{OVER_LIMIT:g} % of the speed limit, shield share under {SHIELD_SHARE_STRESS:g} %. "
         "A shield step is one where the shield lowered the command by more than 0.1 m/s² "
-        "(docs/model.md). The bars are "
+        "(docs/model.md, which says why the shield bars sit where they do, from "
+        "`benchmarks/shield_bars.py`). The bars are "
         "`sicontrol.experiments.competence`. None of them judges efficiency, so a policy "
         "smoother than IDM only because it drives more slowly passes them. The **pace check** is "
         "judged beside them, as its own verdict (the column \"slower than IDM on\" and the "
@@ -422,15 +424,15 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
         "only its textbook parameters. `human (replayed)`: the recorded (SUMO) followers of the "
         "test pairs, replayed (limits and shield do not apply; their jerk carries the position "
         "noise of the recording).", "",
-        _md(ref_table), "",
+        markdown_table(ref_table), "",
         "## Competence per run", "",
-        _md(runs_table) if done else
+        markdown_table(runs_table) if done else
         f"No finished run in `{grid_dir}`: train a grid (above) and run this command on it.", "",
         "## Competent runs per algorithm", "",
-        _md(counts), "",
+        markdown_table(counts), "",
         "What keeps runs from competence: per check, the runs that fail it on at least one test or "
         "stress scenario (a run can fail several).", "",
-        _md(blockers) if not blockers.empty else
+        markdown_table(blockers) if not blockers.empty else
         ("(no run fails a check)" if done else "(no finished runs)"), "",
         "## Statistics over seeds (rliable)", "",
         "Scores per run and scenario (test and stress): `compliance` = the share of the scenario's "
@@ -446,7 +448,7 @@ def build_page(grid_dir: Path, out: Path, results: list[dict] | None = None,
     ]
     md += [f"![{f}]({rel}/{f})" for f in figs] + ([""] if figs else [])
     md += ["## Figures per metric on the test scenarios: IQM [95 % CI] over seeds", "",
-           _md(wide) if not wide.empty else "(no finished runs)", ""] + arm_md + [
+           markdown_table(wide) if not wide.empty else "(no finished runs)", ""] + arm_md + [
            f"(This page took {time.perf_counter() - start:.0f} s to regenerate.)", ""]
     write_text(out, "\n".join(md))
     return out
