@@ -19,7 +19,8 @@ selection: {every: 1250}
 reward_scale: 0.1
 # Residual on IDM (docs/training.md, "Residual on IDM"; docs/model.md "Residual action"): the
 # action changes a correction of at most 1 m/s^2 to IDM's acceleration (IDM re-evaluated every
-# physics step) by at most 0.25 m/s^2 per decision. Otherwise algos/td3-pure.yaml.
+# physics step) by at most 0.25 m/s^2 per decision. Otherwise algos/td3-pure.yaml, with the limits span (a
+# residual needs it).
 max_change: 0.25
 residual: {base: idm, span: 1.0}
 # line_log_distance: the distance to the line on a log scale; without it the policies stood a

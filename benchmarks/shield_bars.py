@@ -6,8 +6,8 @@ each test scenario and `competence.SHIELD_SHARE_STRESS` % on each stress scenari
 measures, for each controller, its shield share on every test and stress scenario under the
 scenarios' shield, and whether it collides or runs a red without the shield (`spec,shield=off`):
 a controller that is safe on its own and needs the filter on a few % of steps is what the bars
-are meant to pass, one that leans on it is what they are meant to catch. docs/results.md quotes
-the figures ("The bars").
+are meant to pass, one that leans on it is what they are meant to catch. docs/model.md quotes
+the figures ("The shield-share bars").
 
 Run:  .venv/bin/python benchmarks/shield_bars.py [--controllers idm acc ...]
 """

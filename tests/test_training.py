@@ -248,8 +248,8 @@ def test_algo_names_the_direct_residual_and_pure_names_no_base_law():
         assert pure.residual is None and pure.total_timesteps == 20000
         assert not pure.selection.pace and pure.pre_tanh_penalty == 0.0
     assert load_algo_config("td3-pure").action_span == "effective"
-    assert load_algo_config("ddpg-pure").action_span == load_algo_config("sac-pure").action_span \
-        == "limits"
+    assert load_algo_config("ddpg-pure").action_span == "limits"
+    assert load_algo_config("sac-pure").action_span == "limits"
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "sac"])
