@@ -34,8 +34,9 @@ def main() -> None:
           "| residual / pure |")
     print("|---|---|---|---|")
     for algo in args.algos:
-        plain, res = alternate(lambda on: load_algo_config(f"{algo}-residual" if on else f"{algo}-pure"),
-                               args.decisions, args.repeats)
+        plain, res = alternate(
+            lambda on: load_algo_config(f"{algo}-residual" if on else f"{algo}-pure"),
+            args.decisions, args.repeats)
         print(f"| {algo} | {plain:.1f} | {res:.1f} | {res / plain:.2f} |", flush=True)
 
 

@@ -18,7 +18,7 @@ import argparse
 
 import pandas as pd
 
-from sicontrol.controllers import make_controller
+from sicontrol.controllers import bare_spec, make_controller
 from sicontrol.experiments.competence import (SHIELD_SHARE, SHIELD_SHARE_STRESS, TEST_SCENARIOS,
                                               TUNED_IDM, measure, stress_scenarios)
 from sicontrol.experiments.results import markdown_table
@@ -30,8 +30,7 @@ def row(spec: str, names: tuple[str, ...], stress: set[str]) -> dict:
     """The controller's shield share per scenario (%), its largest on the test and on the stress
     scenarios, and its collisions and red violations without the shield."""
     on = measure(make_controller(spec), names)
-    bare_spec = f"{spec}{',' if ':' in spec else ':'}shield=off"
-    off = measure(make_controller(bare_spec), names)
+    off = measure(make_controller(bare_spec(spec)), names)
     out = {"controller": spec}
     for n in names:
         out[n] = round(on[f"{n}/shield_pct"], 3)

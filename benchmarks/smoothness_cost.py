@@ -1,9 +1,9 @@
 """What the CAPS smoothness term (`smoothness:` in an algorithm file) costs in training time.
 
 Each algorithm is trained for --decisions decisions (after its `learning_starts`) with its pure
-file (algos/ALGO-pure.yaml, no base law), once with `smoothness: {temporal: T}` and once without, alternating the two
---repeats times in this process (torch on one thread, as a grid worker trains), so that the
-machine's load falls on both alike. The figure is the ratio of the median wall times (on / off):
+file (algos/ALGO-pure.yaml, no base law), once with `smoothness: {temporal: T}` and once without,
+alternating the two --repeats times in this process (torch on one thread, as a grid worker
+trains), so that the machine's load falls on both alike. The figure is the ratio of the median wall times (on / off):
 it does not depend on how fast the machine is, only on the extra replay batch and actor forward
 and backward passes per actor update that the term adds. docs/training.md quotes it.
 

@@ -343,7 +343,8 @@ def sweep_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", help="output directory (must be new)")] = None,
     rewards: Annotated[Optional[list[Path]], typer.Option(
         "--rewards", help="rewards file; for 'train', each one is a variant (repeatable)")] = None,
-    algo: Annotated[Optional[list[str]], typer.Option("--algo", help="train: ddpg sac td3 (algos/ALGO.yaml unless --config)")] = None,
+    algo: Annotated[Optional[list[str]], typer.Option(
+        "--algo", help="train: ddpg sac td3 (algos/ALGO.yaml unless --config)")] = None,
     seeds: Annotated[str, typer.Option(help="train: seeds, e.g. 0-4 or 0,2")] = "0",
     config: Annotated[Optional[list[Path]], typer.Option("--config", help="train: config variants")] = None,
     scenario: Annotated[Optional[str], typer.Option("--scenario", "-s", help="train: scenario")] = None,

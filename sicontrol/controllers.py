@@ -392,6 +392,12 @@ def make_controller(spec: str) -> Controller:
     return controller if SHIELD_OPTION[shield.lower()] else Unshielded(controller)
 
 
+def bare_spec(spec: str) -> str:
+    """The same controller without the shield: `idm` -> `idm:shield=off`, `idm:T=1.2` ->
+    `idm:T=1.2,shield=off`."""
+    return f"{spec}{',' if ':' in spec else ':'}shield=off"
+
+
 def with_bare_baselines(specs: list[str]) -> list[str]:
     """Each baseline spec, and beside it the same controller without the shield, unless the spec
     says `shield=...` itself or the controller is exempt from the shield (the human replay):
@@ -401,5 +407,5 @@ def with_bare_baselines(specs: list[str]) -> list[str]:
         out.append(spec)
         name, params = parse_spec(spec)
         if "shield" not in params and make_controller(spec).enforce_limits:
-            out.append(f"{spec}{',' if ':' in spec else ':'}shield=off")
+            out.append(bare_spec(spec))
     return out
